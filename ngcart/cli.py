@@ -1,0 +1,158 @@
+"""The ``ngcart`` command line: ``ngcart simulate EXPERIMENT.toml --model MODEL.toml --out DIR``.
+
+Every NgcartError (bad input, solver failure) is printed as one line ``ngcart: error: ...`` on
+stderr with exit status 2, never as a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError, NgcartError
+
+EXIT_ERROR = 2
+
+
+def version() -> str:
+    """ngcart's version: installed metadata, else the source tree's pyproject.toml, else "unknown"."""
+    from importlib import metadata
+    try:
+        return metadata.version("ngcart")
+    except metadata.PackageNotFoundError:
+        pass
+    try:
+        from .tomlio import tomllib
+        pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+        return tomllib.loads(pyproject.read_text())["project"]["version"]
+    except (OSError, KeyError, ValueError):
+        return "unknown"
+
+
+def _length(text: str) -> float:
+    """argparse type: a positive length in mm, "0.2" or "0.2 mm"."""
+    from .units import to_internal
+    try:
+        v = float(text)
+    except ValueError:
+        try:
+            v = to_internal(text, "length")
+        except InputError as e:
+            raise argparse.ArgumentTypeError(e.problem) from None
+    if not v > 0 or not np.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive length")
+    return v
+
+
+def _order(text: str) -> int:
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a polynomial order >= 1")
+    return k
+
+
+# ----------------------------------------------------------------------------- simulate
+
+
+def _add_simulate(sub) -> None:
+    p = sub.add_parser("simulate", help="predict the force (or displacement) curves of an experiment",
+                       description="Simulate every run of EXPERIMENT with MODEL and write "
+                                   "prediction.csv, summary.json and force.png (plus displacement.png "
+                                   "for force control) to DIR.")
+    p.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml")
+    p.add_argument("--model", required=True, type=Path, metavar="MODEL.toml")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR")
+    p.add_argument("--maxh", type=_length, default=None, metavar="MM",
+                   help="maximum mesh size in mm (default: chosen by the solver)")
+    p.add_argument("--order", type=_order, default=2, metavar="K", help="polynomial order (default 2)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_simulate)
+
+
+def model_summary(spec, catalog) -> dict:
+    """Model spec for summaries: kinematics, effects, parameters as {value, unit}, free, file."""
+    params = catalog(spec.effects)
+    return {"file": spec.source, "kinematics": spec.kinematics, "effects": list(spec.effects),
+            "parameters": {n: {"value": v, "unit": params[n].unit} for n, v in spec.parameters.items()},
+            "free": None if spec.free is None else list(spec.free)}
+
+
+def run_summary(result, force_unit: str) -> dict:
+    """Peak (largest |force|, signed), final force and solver stats of one RunResult."""
+    i = int(np.argmax(np.abs(result.force))) if result.force.size else None
+    return {"name": result.run, "force_unit": force_unit,
+            "peak_force": None if i is None else float(result.force[i]),
+            "time_of_peak": None if i is None else float(result.time[i]),
+            "final_force": float(result.force[-1]) if result.force.size else None,
+            "stats": result.stats}
+
+
+def cmd_simulate(args) -> int:
+    from .experiment import load_experiment
+    from .modelfile import base_catalog, load_model
+    from .results import plot_curves, write_json, write_prediction_csv
+
+    experiment = load_experiment(args.experiment)
+    spec = load_model(args.model, base_catalog)
+    try:
+        from .simulate import simulate_experiment
+    except ImportError as e:
+        raise NgcartError(f"the solver (ngcart.simulate) cannot be imported: {e}") from None
+    results = simulate_experiment(experiment, spec, maxh=args.maxh, order=args.order, progress=not args.quiet)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    unit = experiment.specimen.force_unit
+    write_prediction_csv(out / "prediction.csv", results, unit)
+    write_json(out / "summary.json", {
+        "ngcart_version": version(),
+        "experiment": {"name": experiment.name, "file": experiment.path,
+                       "geometry": experiment.specimen.geometry, "kind": experiment.test.kind,
+                       "control": experiment.test.control},
+        "model": model_summary(spec, base_catalog),
+        "mesh": {"maxh_mm": args.maxh, "order": args.order},
+        "runs": [run_summary(r, unit) for r in results],
+    })
+    written = ["prediction.csv", "summary.json", plot_curves(out / "force.png", results, experiment).name]
+    if experiment.test.control == "force":  # creep: the displacement is the response
+        written.append(plot_curves(out / "displacement.png", results, experiment, "displacement").name)
+    if not args.quiet:
+        print(f"ngcart: wrote {', '.join(written)} to {out}")
+    return 0
+
+
+# Later subcommands (effects, fit, diagnose, improve, demo, synth) go here, each as an
+# _add_<name>(sub) that registers its parser with set_defaults(func=cmd_<name>), plus cmd_<name>(args).
+COMMANDS = (_add_simulate,)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ngcart", description="Biphasic cartilage finite elements (NGSolve).")
+    p.add_argument("--version", action="version", version=f"ngcart {version()}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for add in COMMANDS:
+        add(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit status (0 ok, 2 error)."""
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except NgcartError as e:
+        print(f"ngcart: error: {' '.join(str(e).split())}", file=sys.stderr)
+    except OSError as e:
+        print(f"ngcart: error: {f'{e.filename}: {e.strerror}' if e.filename else e}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("ngcart: interrupted", file=sys.stderr)
+        return 130
+    return EXIT_ERROR
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,30 @@
+"""Errors that reach the user: one clear sentence naming the file, the place and the fix."""
+from __future__ import annotations
+
+
+class NgcartError(Exception):
+    """Base class of every error ngcart raises on purpose (the CLI prints these without traceback)."""
+
+
+class InputError(NgcartError):
+    """Bad user input: wrong units, missing column, NaN, unsorted time, impossible geometry...
+
+    ``str(err)`` reads ``"<file>: <where>: <problem>. Fix: <fix>"`` (parts omitted when unknown).
+    """
+
+    def __init__(self, problem: str, *, file: str | None = None, where: str | None = None,
+                 fix: str | None = None):
+        self.problem, self.file, self.where, self.fix = problem, file, where, fix
+        parts = [str(p) for p in (file, where) if p]
+        msg = ": ".join(parts + [problem.rstrip(".")])
+        if fix:
+            msg += f". Fix: {fix.rstrip('.')}."
+        super().__init__(msg)
+
+
+class SolverError(NgcartError):
+    """The nonlinear solver failed (no convergence even after step cut-back)."""
+
+    def __init__(self, message: str, *, time: float | None = None, dt: float | None = None):
+        self.time, self.dt = time, dt
+        super().__init__(message)

@@ -1,0 +1,344 @@
+"""Experiment files: specimen, test, and runs (measured CSV curves or load programs).
+
+All values are converted to internal units (mm, N, s). Sign convention: displacement and
+force are positive in compression. Force is the total force in N for an axisymmetric specimen
+and the force per unit out-of-plane length in N/mm for plane strain (``Specimen.force_unit``).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .parameters import INTERNAL_UNITS
+from .protocol import LoadHistory, check_samples, from_program, from_samples
+from .tomlio import check_keys, choice, closest, dumps, expect_table, read_toml
+from .units import format_quantity, parse_header, to_internal, unit_factor
+
+GEOMETRIES = ("axisymmetric", "plane-strain")
+KINDS = ("confined-compression", "unconfined-compression", "indentation")
+CONTROLS = ("displacement", "force")
+#: Specimen.extra entries: key -> (dimension, test kinds that need it)
+EXTRA = {"indenter_radius": ("length", ("indentation",))}
+TOP_KEYS = ("name", "noise", "specimen", "test", "runs")
+RUN_KEYS = ("name", "data", "program")
+#: a measured force drive is simplified to within max(1e-3 x peak, NOISE_TOLERANCE x noise)
+NOISE_TOLERANCE = 5.0
+
+
+@dataclass(frozen=True)
+class Specimen:
+    """Geometry ("axisymmetric" | "plane-strain"), thickness and width in mm (width: plug
+    diameter or strip length); ``extra`` holds kind-specific sizes such as indenter_radius (mm)."""
+
+    geometry: str
+    thickness: float
+    width: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def force_dimension(self) -> str:
+        return "force_per_length" if self.geometry == "plane-strain" else "force"
+
+    @property
+    def force_unit(self) -> str:
+        return INTERNAL_UNITS[self.force_dimension]
+
+
+@dataclass(frozen=True)
+class Test:
+    """kind: confined-compression | unconfined-compression | indentation; control: displacement | force."""
+
+    __test__ = False  # not a pytest test class
+
+    kind: str
+    control: str
+
+
+@dataclass(frozen=True, eq=False)
+class Measured:
+    """A measured curve in internal units: time [s], displacement [mm], force [N or N/mm]."""
+
+    time: np.ndarray
+    displacement: np.ndarray
+    force: np.ndarray
+
+    def __eq__(self, other):
+        return isinstance(other, Measured) and all(
+            np.array_equal(getattr(self, k), getattr(other, k)) for k in ("time", "displacement", "force"))
+
+    __hash__ = None
+
+
+@dataclass(frozen=True)
+class Run:
+    """One loading run: its drive ``history``, the measured curve (or None) and the CSV it came from."""
+
+    name: str
+    history: LoadHistory
+    data: Measured | None = None
+    source: Path | None = None
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A specimen, a test and its runs; ``noise`` is the force noise sigma (N or N/mm) or None."""
+
+    name: str
+    specimen: Specimen
+    test: Test
+    runs: tuple[Run, ...]
+    noise: float | None = None
+    path: Path | None = None
+
+    @property
+    def drive_quantity(self) -> str:
+        """The protocol quantity that drives the runs: displacement, force or force_per_length."""
+        return drive_quantity(self.specimen, self.test)
+
+
+def drive_quantity(specimen: Specimen, test: Test) -> str:
+    """The drive quantity: displacement for displacement control, else the specimen's force quantity."""
+    return "displacement" if test.control == "displacement" else specimen.force_dimension
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def _positive(value, dimension, *, file, where) -> float:
+    v = to_internal(value, dimension, file=file, where=where)
+    if v <= 0:
+        raise InputError(f"{value!r} is not positive", file=file, where=where, fix="give a value > 0")
+    return v
+
+
+def _specimen(table, kind, *, file) -> Specimen:
+    where = "[specimen]"
+    check_keys(table, ("geometry", "thickness", "width", *EXTRA), file=file, where=where,
+               required=("geometry", "thickness", "width"))
+    geometry = choice(table["geometry"], GEOMETRIES, file=file, where=f"{where} geometry")
+    extra = {}
+    for key, (dim, kinds) in EXTRA.items():
+        if key in table and kind not in kinds:
+            raise InputError(f"{key} is only used for {' or '.join(kinds)}, not {kind}", file=file,
+                             where=f"{where} {key}", fix=f"remove {key}")
+        if key not in table and kind in kinds:
+            raise InputError(f"missing key {key!r} (needed for {kind})", file=file, where=where,
+                             fix=f'add {key} = "{format_quantity(5.0, dim)}"')
+        if key in table:
+            extra[key] = _positive(table[key], dim, file=file, where=f"{where} {key}")
+    return Specimen(geometry, _positive(table["thickness"], "length", file=file, where=f"{where} thickness"),
+                    _positive(table["width"], "length", file=file, where=f"{where} width"), extra)
+
+
+def _test(table, *, file) -> Test:
+    check_keys(table, ("kind", "control"), file=file, where="[test]", required=("kind", "control"))
+    return Test(choice(table["kind"], KINDS, file=file, where="[test] kind"),
+                choice(table["control"], CONTROLS, file=file, where="[test] control"))
+
+
+def _cell(text: str, column: str, *, file, line) -> float:
+    where = f"line {line}, column {column!r}"
+    if not text.strip():
+        raise InputError("empty cell (gap in the data)", file=file, where=where,
+                         fix="fill in the value or remove the row")
+    try:
+        v = float(text)
+    except ValueError:
+        raise InputError(f"{text.strip()!r} is not a number", file=file, where=where,
+                         fix="write plain numbers; put the unit in the header, e.g. force [N]") from None
+    if not np.isfinite(v):
+        raise InputError(f"{text.strip()!r} is not a finite number", file=file, where=where,
+                         fix="remove or repair that row")
+    return v
+
+
+def read_run_csv(path, force_dimension: str = "force") -> Measured:
+    """Read a ``time [s],displacement [mm],force [N]`` CSV (any convertible units; extra columns
+    are ignored) into a Measured curve in internal units. Blank lines are allowed only at the end."""
+    path = Path(path)
+    file = str(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise InputError("data file not found", file=file,
+                         fix="data paths are relative to the experiment file's folder") from None
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if not header or not any(c.strip() for c in header):
+        raise InputError("the file is empty", file=file, where="line 1",
+                         fix="start with the header time [s],displacement [mm],force [N]")
+    if len(header) == 1 and (";" in header[0] or "\t" in header[0]):
+        raise InputError("columns are not separated by commas", file=file, where="line 1",
+                         fix="save the file as comma-separated values")
+    cols = {}
+    for j, cell in enumerate(header):
+        name, unit = parse_header(cell)
+        if name.lower() in cols:
+            raise InputError(f"column {name!r} appears twice", file=file, where="line 1",
+                             fix="keep one column of each name")
+        cols[name.lower()] = (j, unit)
+    wanted = {"time": "time", "displacement": "length", "force": force_dimension}
+    factors = {}
+    for name, dim in wanted.items():
+        example = f"{name} [{INTERNAL_UNITS[dim]}]"
+        if name not in cols:
+            near = closest(name, list(cols))
+            raise InputError(f"missing column {name!r}" + (f" (found {near!r})" if near else ""), file=file,
+                             where="line 1", fix=f"the header must contain time [s],displacement [mm],"
+                                                 f"force [{INTERNAL_UNITS[force_dimension]}]")
+        j, unit = cols[name]
+        if unit is None:
+            raise InputError(f"column {name!r} has no unit", file=file, where="line 1",
+                             fix=f"write the unit in brackets, e.g. {example}")
+        factors[name] = unit_factor(unit, dim, file=file, where=f"line 1, column {header[j].strip()!r}")
+    rows, blank_from = [], None
+    for row in reader:
+        line = reader.line_num
+        if not any(c.strip() for c in row):
+            blank_from = blank_from or line
+            continue
+        if blank_from:
+            raise InputError("empty line inside the data", file=file, where=f"line {blank_from}",
+                             fix="remove the empty line")
+        if len(row) != len(header):
+            raise InputError(f"{len(row)} cells but the header has {len(header)} columns", file=file,
+                             where=f"line {line}", fix="give every row one value per header column")
+        rows.append([_cell(row[cols[n][0]], n, file=file, line=line) for n in wanted])
+    data = np.array(rows, dtype=float).reshape(-1, 3) * [factors[n] for n in wanted]
+    time, _ = check_samples(data[:, 0], data[:, 1], file=file, names=("time", "displacement"))
+    return Measured(time, data[:, 1].copy(), data[:, 2].copy())
+
+
+def _check_drive(history: LoadHistory, quantity: str, specimen: Specimen, *, file, where):
+    """Reject a drive that is mostly tensile (sign convention) or compresses beyond the thickness."""
+    name = "displacement" if quantity == "displacement" else "force"
+    i = int(np.argmax(np.abs(history.values)))
+    if history.values[i] < 0:
+        raise InputError(f"the {name} peaks at {history.values[i]:.10g} (negative = tension)", file=file,
+                         where=where, fix=f"ngcart counts compression as positive: flip the sign of the {name}")
+    if name == "displacement" and history.peak >= specimen.thickness:
+        raise InputError(f"the displacement reaches {history.peak:.10g} mm, not less than the thickness "
+                         f"{specimen.thickness:.10g} mm", file=file, where=where,
+                         fix="check the displacement units or the specimen thickness")
+
+
+def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
+    file = str(path)
+    label = f"[[runs]] #{i + 1}" + (f" ({table['name']!r})" if isinstance(table, dict) and "name" in table else "")
+    table = expect_table(table, file=file, where=label)
+    check_keys(table, RUN_KEYS, file=file, where=label, required=("name",))
+    name = table["name"]
+    if not isinstance(name, str) or not name.strip():
+        raise InputError(f"run name {name!r} is not a non-empty string", file=file, where=label,
+                         fix='write name = "ramp 5 s"')
+    if ("data" in table) == ("program" in table):
+        raise InputError("a run needs exactly one of data or program" + (
+            " (both are given)" if "data" in table else ""), file=file, where=label,
+            fix='give data = "run.csv" for a measured curve, or program = [...] to prescribe the load')
+    quantity = drive_quantity(specimen, test)
+    if "program" in table:
+        history = from_program(table["program"], quantity, file=file, where=f"{label} program")
+        _check_drive(history, quantity, specimen, file=file, where=f"{label} program")
+        return Run(name, history)
+    if not isinstance(table["data"], str):
+        raise InputError(f"data = {table['data']!r} is not a file name", file=file, where=f"{label} data",
+                         fix='write data = "ramp_2s.csv"')
+    csv_path = path.parent / table["data"]
+    if not csv_path.is_file():
+        raise InputError(f"data file {table['data']!r} not found (looked for {csv_path.resolve()})", file=file,
+                         where=f"{label} data", fix="data paths are relative to the experiment file's folder")
+    data = read_run_csv(csv_path, specimen.force_dimension)
+    drive = data.displacement if test.control == "displacement" else data.force
+    tol = None
+    if test.control == "force" and noise is not None:  # do not chase force noise with vertices
+        tol = max(1e-3 * float(np.max(np.abs(drive))), NOISE_TOLERANCE * noise)
+    history = from_samples(data.time, drive, tolerance=tol, file=str(csv_path), name=test.control)
+    _check_drive(history, quantity, specimen, file=str(csv_path), where=f"{test.control} column")
+    return Run(name, history, data, csv_path)
+
+
+def load_experiment(path) -> Experiment:
+    """Read and validate an experiment TOML file (and its data CSVs); see the module docstring."""
+    path = Path(path)
+    file = str(path)
+    doc = read_toml(path)
+    check_keys(doc, TOP_KEYS, file=file, where="top level", required=("specimen", "test", "runs"))
+    test = _test(expect_table(doc["test"], file=file, where="[test]"), file=file)
+    specimen = _specimen(expect_table(doc["specimen"], file=file, where="[specimen]"), test.kind, file=file)
+    name = doc.get("name", path.stem)
+    if not isinstance(name, str):
+        raise InputError(f"name = {name!r} is not a string", file=file, where="name", fix='write name = "plug 3"')
+    noise = None
+    if "noise" in doc:
+        noise = _positive(doc["noise"], specimen.force_dimension, file=file, where="noise")
+    runs = doc["runs"]
+    if not isinstance(runs, list) or not runs:
+        raise InputError("no runs", file=file, where="runs",
+                         fix='add at least one [[runs]] table with name and data or program')
+    out = [_run(t, i, specimen, test, noise, path=path) for i, t in enumerate(runs)]
+    names = [r.name for r in out]
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup is not None:
+        raise InputError(f"two runs are named {dup!r}", file=file, where="[[runs]]", fix="give every run its own name")
+    return Experiment(name, specimen, test, tuple(out), noise, path)
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def run_csv_text(data: Measured, force_unit: str = "N") -> str:
+    """CSV text ``time [s],displacement [mm],force [<force_unit>]`` of a measured curve."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["time [s]", "displacement [mm]", f"force [{force_unit}]"])
+    w.writerows(zip(*(map(repr, map(float, a)) for a in (data.time, data.displacement, data.force))))
+    return buf.getvalue()
+
+
+def write_run_csv(path, data: Measured, force_unit: str = "N") -> Path:
+    """Write a run's measured curve (internal units) as CSV, atomically."""
+    from .results import write_atomic
+    return write_atomic(path, run_csv_text(data, force_unit))
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "run"
+
+
+def write_experiment(exp: Experiment, path) -> Path:
+    """Write ``exp`` as an experiment TOML; runs with data get a CSV beside it (the run's own
+    source file is reused when it is already in that folder). Values are written in internal units."""
+    from .results import write_atomic
+    path = Path(path)
+    sp = exp.specimen
+    runs, used = [], set()
+    for run in exp.runs:
+        entry = {"name": run.name}
+        if run.data is None:
+            entry["program"] = run.history.to_program(exp.drive_quantity)
+        else:
+            same = run.source is not None and run.source.parent.resolve() == path.parent.resolve()
+            csv_name = run.source.name if same else f"{path.stem}_{_slug(run.name)}.csv"
+            while csv_name in used:
+                csv_name = csv_name[:-4] + "_.csv"
+            used.add(csv_name)
+            if not same:
+                write_run_csv(path.parent / csv_name, run.data, sp.force_unit)
+            entry["data"] = csv_name
+        runs.append(entry)
+    doc = {
+        "name": exp.name,
+        "noise": None if exp.noise is None else format_quantity(exp.noise, sp.force_dimension),
+        "specimen": {"geometry": sp.geometry, "thickness": format_quantity(sp.thickness, "length"),
+                     "width": format_quantity(sp.width, "length"),
+                     **{k: format_quantity(v, EXTRA[k][0]) for k, v in sp.extra.items()}},
+        "test": {"kind": exp.test.kind, "control": exp.test.control},
+        "runs": runs,
+    }
+    return write_atomic(path, dumps(doc))

@@ -1,0 +1,126 @@
+"""The biphasic (poroelastic) model: a solid energy, a permeability, and composable effects.
+
+Base model (Mow et al. 1980 biphasic theory with incompressible constituents):
+  small strain  psi = mu eps:eps + lam/2 (tr eps)^2
+  finite strain psi = mu/2 (I1 - 3) - mu ln J + lam/2 (ln J)^2   (compressible neo-Hookean;
+                its small-strain limit is the linear solid with the same E, nu)
+  permeability  k = k0 (constant), modified by effects (e.g. strain_permeability).
+"""
+from __future__ import annotations
+
+import ngsolve as ngs
+from ngsolve import InnerProduct, Trace, log
+
+from .effects import Effect, ModelContext, make_effect
+from .errors import InputError
+from .parameters import BASE_PARAMS, Param
+
+
+def lame(E, nu):
+    """(mu, lambda) from Young's modulus and Poisson's ratio."""
+    return E / (2 * (1 + nu)), E * nu / ((1 + nu) * (1 - 2 * nu))
+
+
+class Biphasic:
+    """A biphasic cartilage model.
+
+    ``Biphasic(kinematics="finite", effects=["strain_permeability"], E=0.44, k0=0.02943, M=38)``;
+    parameter values are in internal units (MPa, mm^4/(N s), ...). Values live in NGSolve
+    ``Parameter`` objects (``self.P``): forms built from this model follow :meth:`set`.
+    """
+
+    KINEMATICS = ("small", "finite")
+
+    def __init__(self, kinematics: str = "small", effects=(), **values):
+        if kinematics not in self.KINEMATICS:
+            raise InputError(f"unknown kinematics '{kinematics}'", where="[model] kinematics",
+                             fix="use 'small' or 'finite'")
+        self.kinematics = kinematics
+        self.effects: tuple[Effect, ...] = tuple(
+            e if isinstance(e, Effect) else make_effect(e) for e in effects)
+        self.catalog: dict[str, Param] = catalog(self.effects)
+        self.P = {name: ngs.Parameter(prm.default) for name, prm in self.catalog.items()}
+        self.set(**values)
+
+    # -- parameters -------------------------------------------------------------------------
+    def set(self, **values):
+        """Change parameter values (internal units); forms already built see the new values."""
+        for name, v in values.items():
+            if name not in self.catalog:
+                import difflib
+                close = difflib.get_close_matches(name, self.catalog, n=1)
+                raise InputError(f"unknown parameter '{name}'", where="[parameters]",
+                                 fix=(f"did you mean '{close[0]}'? " if close else "")
+                                 + "known: " + ", ".join(self.catalog))
+            self.P[name].Set(self.catalog[name].check(v))
+        return self
+
+    @property
+    def values(self) -> dict[str, float]:
+        return {name: self.P[name].Get() for name in self.catalog}
+
+    @property
+    def finite(self) -> bool:
+        return self.kinematics == "finite"
+
+    @property
+    def linear(self) -> bool:
+        """True when the discrete problem is linear (small strain and only linear effects)."""
+        return not self.finite and all(e.linear for e in self.effects)
+
+    @property
+    def effect_names(self) -> tuple[str, ...]:
+        return tuple(e.name for e in self.effects)
+
+    @classmethod
+    def from_spec(cls, spec) -> "Biphasic":
+        """Build from a :class:`ngcart.modelfile.ModelSpec`."""
+        return cls(spec.kinematics, spec.effects, **spec.parameters)
+
+    # -- constitutive terms -----------------------------------------------------------------
+    def context(self, *, depth, axisymmetric: bool) -> ModelContext:
+        return ModelContext(P=self.P, depth=depth, axisymmetric=axisymmetric, finite=self.finite)
+
+    def modulus(self, ctx: ModelContext):
+        E = self.P["E"]
+        for e in self.effects:
+            E = e.modulus(E, ctx)
+        return E
+
+    def solid_energy(self, kin, ctx: ModelContext):
+        """Strain-energy density of the drained solid (MPa), including the effects' energies."""
+        mu, lam = lame(self.modulus(ctx), self.P["nu"])
+        if kin.finite:
+            J = kin.J
+            psi = mu / 2 * (Trace(kin.C) - 3) - mu * log(J) + lam / 2 * log(J) ** 2
+        else:
+            eps = kin.eps
+            psi = mu * InnerProduct(eps, eps) + lam / 2 * Trace(eps) ** 2
+        for e in self.effects:
+            extra = e.energy(kin, ctx)
+            if extra is not None:
+                psi = psi + extra
+        return psi
+
+    def permeability(self, kin, ctx: ModelContext):
+        k = self.P["k0"]
+        for e in self.effects:
+            k = e.permeability(k, kin, ctx)
+        return k
+
+    def __repr__(self):
+        vals = ", ".join(f"{n}={v:g}" for n, v in self.values.items())
+        return f"Biphasic({self.kinematics!r}, effects={list(self.effect_names)}, {vals})"
+
+
+def catalog(effects=()) -> dict[str, Param]:
+    """Every parameter of the base model plus the given effects (names must be unique)."""
+    out = dict(BASE_PARAMS)
+    for e in effects:
+        e = e if isinstance(e, Effect) else make_effect(e)
+        for prm in e.params:
+            if prm.name in out:
+                raise InputError(f"parameter name '{prm.name}' of effect '{e.name}' is already used",
+                                 fix="give every effect parameter a unique name")
+            out[prm.name] = prm
+    return out

@@ -1,0 +1,70 @@
+"""Named, unit-carrying, range-checked model parameters (FEBio-style typed parameters).
+
+Internal units: mm, N, s, MPa (so permeability is mm^4/(N s)).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import InputError
+
+#: dimension name -> internal unit (a pint-parsable string)
+INTERNAL_UNITS = {
+    "length": "mm",
+    "time": "s",
+    "force": "N",
+    "force_per_length": "N/mm",
+    "stress": "MPa",
+    "permeability": "mm^4/(N*s)",
+    "seepage": "mm^3/(N*s)",
+    "dimensionless": "",
+}
+
+
+@dataclass(frozen=True)
+class Param:
+    """One model parameter.
+
+    name: unique key used in model files and fits; dimension: key of INTERNAL_UNITS;
+    default: value in internal units; bounds: physical range (inclusive);
+    null: value at which the owning effect is switched off (None for base parameters);
+    log: fit in log space (parameters that span decades); fixed: not fitted by default.
+    """
+
+    name: str
+    default: float
+    dimension: str = "dimensionless"
+    bounds: tuple[float, float] = (-math.inf, math.inf)
+    null: float | None = None
+    log: bool = False
+    fixed: bool = False
+    description: str = ""
+
+    @property
+    def unit(self) -> str:
+        return INTERNAL_UNITS[self.dimension] or "-"
+
+    def check(self, value: float, *, file: str | None = None) -> float:
+        """Return ``value`` as float, or raise InputError if it is NaN or outside the bounds."""
+        v = float(value)
+        lo, hi = self.bounds
+        if not math.isfinite(v) or v < lo or v > hi:
+            raise InputError(
+                f"parameter {self.name} = {value} {self.unit} is outside its range [{lo}, {hi}] {self.unit}",
+                file=file, where=f"[parameters] {self.name}",
+                fix=f"give {self.name} ({self.description or self.dimension}) a value in [{lo}, {hi}] {self.unit}")
+        return v
+
+
+#: parameters of the base biphasic model (paper Table 1 defaults)
+BASE_PARAMS: dict[str, Param] = {
+    p.name: p for p in (
+        Param("E", 0.44, "stress", (1e-6, 1e4), log=True,
+              description="Young's modulus of the drained solid matrix (E0 with depth_modulus)"),
+        Param("nu", 0.125, "dimensionless", (0.0, 0.49), fixed=True,
+              description="Poisson's ratio of the drained solid matrix"),
+        Param("k0", 0.02943, "permeability", (1e-10, 1e4), log=True,
+              description="hydraulic permeability at the reference state"),
+    )
+}

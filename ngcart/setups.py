@@ -1,0 +1,72 @@
+"""From a specimen and a test kind to a mesh, boundary conditions and force scaling.
+
+  confined-compression    1D column (one element across, ux = 0 everywhere), porous platen on top
+                          (drained, p = 0), impermeable fixed bottom; mesh graded toward the top
+                          where the consolidation boundary layer sits.  The column's platen
+                          force is scaled to the specimen's area (pi D^2/4, or the strip length L
+                          per mm depth in plane strain).
+  unconfined-compression  axisymmetric half-section [0, D/2] (axis r = 0) or, in plane strain, the
+                          half slab [0, L/2] with symmetry at x = 0 (force x 2); impermeable
+                          frictionless platens, free-draining lateral surface.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import geometries
+
+from .errors import InputError
+from .solver.problem import BiphasicProblem, Boundaries
+
+KINDS = ("confined-compression", "unconfined-compression")
+
+
+@dataclass(frozen=True)
+class MeshOptions:
+    """maxh: element size (mm; default thickness/4, and 12 graded layers for confined columns);
+    order: Taylor-Hood k (u: k+1, p: k); grading: top/bottom element-size ratio of the column."""
+
+    maxh: float | None = None
+    order: int = 2
+    grading: float = 8.0
+    layers: int | None = None
+
+    def check(self):
+        if self.maxh is not None and not (self.maxh > 0):
+            raise InputError(f"mesh size {self.maxh} mm is not positive", where="--maxh",
+                             fix="give a mesh size > 0 in mm, e.g. --maxh 0.1")
+        if not isinstance(self.order, int) or self.order < 1 or self.order > 6:
+            raise InputError(f"element order {self.order} is not in 1..6", where="--order",
+                             fix="use --order 1, 2 or 3 (Taylor-Hood P(k+1)-P(k))")
+        return self
+
+
+def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *,
+                  jit: bool = False) -> BiphasicProblem:
+    """The discretised problem of one specimen under one test kind."""
+    options.check()
+    h = specimen.thickness
+    axi = specimen.geometry == "axisymmetric"
+    if test.kind == "confined-compression":
+        layers = options.layers or (max(2, math.ceil(h / options.maxh)) if options.maxh else 12)
+        mesh = geometries.column(h, layers=layers, surface_grading=options.grading)
+        width = h / layers
+        area = math.pi * specimen.width ** 2 / 4 if axi else specimen.width
+        bnd = Boundaries(fix_x="left|right|bottom", fix_y="bottom", drained="top")
+        return BiphasicProblem(mesh, model, bnd, order=options.order, axisymmetric=False,
+                               thickness=h, force_factor=area / width, jit=jit)
+    if test.kind == "unconfined-compression":
+        maxh = options.maxh or min(h, specimen.width / 2) / 4
+        if axi:
+            mesh = geometries.plug(specimen.width / 2, h, maxh=maxh)
+            bnd = Boundaries(fix_x="axis", fix_y="bottom", drained="right")
+            factor = 1.0
+        else:
+            mesh = geometries.half_strip(specimen.width / 2, h, maxh=maxh)
+            bnd = Boundaries(fix_x="left", fix_y="bottom", drained="right")
+            factor = 2.0
+        return BiphasicProblem(mesh, model, bnd, order=options.order, axisymmetric=axi,
+                               thickness=h, force_factor=factor, jit=jit)
+    raise InputError(f"test kind '{test.kind}' is not available yet", where="[test] kind",
+                     fix="use " + " or ".join(f"'{k}'" for k in KINDS))

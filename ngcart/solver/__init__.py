@@ -1,0 +1,1 @@
+"""Discretisation and solution: mixed u-p forms, Newton, adaptive time integration."""

@@ -1,0 +1,197 @@
+"""Adaptive implicit time integration: variable-step BDF2 with a predictor-corrector error estimate.
+
+For the mass balance d/dt vol + Div Q = 0 the step from t_{n-1} to t_n = t_{n-1} + dt uses
+  BDF1 (backward Euler):  vol_n - vol_{n-1}                               = -dt * Div Q_n
+  BDF2, omega = dt/dt_prev: vol_n - c1 vol_{n-1} - c2 vol_{n-2} = -theta * Div Q_n,
+        theta = dt (1+omega)/(1+2 omega), c1 = (1+omega)^2/(1+2 omega), c2 = -omega^2/(1+2 omega)
+(Hairer & Wanner, variable-step BDF).  The local error is estimated from the distance between the
+corrector and the polynomial extrapolation of the previous states (Milne's device), scaled as
+  est = kappa_q * max(|obs - obs_pred| / (rtol * obs_scale), ||p - p_pred||_inf / (rtol * p_scale))
+where obs is the platen force (displacement control) or the platen displacement (force control).
+Steps land on every breakpoint of the load history (where its slope jumps); after one the order
+restarts at 1.  Newton failures cut the step back by 4, at most ``max_cutbacks`` times.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import SolverError
+from .newton import Newton
+
+KAPPA = {1: 0.5, 2: 0.25}
+#: first step after t = 0 or after a breakpoint, as a fraction of the segment that starts there:
+#: the response to a change of loading rate has a sqrt(t) layer at drained surfaces, which a
+#: first (unestimated) backward-Euler step must resolve
+RESTART_FRACTION = 1e-6
+#: weight of the pore-pressure field in the error estimate relative to the observable
+P_WEIGHT = 0.1
+
+
+@dataclass
+class Trajectory:
+    """Observables at the accepted time steps, with solver statistics."""
+
+    time: np.ndarray
+    delta: np.ndarray            # platen displacement, positive in compression (mm)
+    force: np.ndarray            # platen force, positive in compression (N or N/mm)
+    fluid_force: np.ndarray      # pore-pressure part of the platen force
+    newton_iterations: np.ndarray
+    stats: dict = field(default_factory=dict)
+
+
+def _extrapolate(ts, xs, t):
+    """Lagrange extrapolation of the states xs (list of arrays) at times ts to time t."""
+    out = np.zeros_like(xs[-1])
+    for i, (ti, xi) in enumerate(zip(ts, xs)):
+        w = 1.0
+        for j, tj in enumerate(ts):
+            if j != i:
+                w *= (t - tj) / (ti - tj)
+        out += w * xi
+    return out
+
+
+def integrate(problem, history, *, control: str = "displacement", rtol: float = 1e-4,
+              order: int = 2, dt0: float | None = None, dt_max: float | None = None,
+              newton_tol: float = 1e-9, max_cutbacks: int = 8, scales: dict | None = None,
+              progress=None, on_step=None) -> Trajectory:
+    """Integrate ``problem`` over ``history`` (a :class:`ngcart.protocol.LoadHistory`).
+
+    control: "displacement" (history gives delta(t), mm) or "force" (history gives F(t) of the
+    specimen, N or N/mm).  rtol: relative local-error target of the observables per step.
+    progress(t, t_end, steps) and on_step(problem, t) are optional callbacks.
+    """
+    if control not in ("displacement", "force"):
+        raise ValueError(f"control must be 'displacement' or 'force', not {control!r}")
+    if order not in (1, 2):
+        raise ValueError("order must be 1 (backward Euler) or 2 (BDF2)")
+    force_control = control == "force"
+    free = problem.free_dofs(force_control)
+    newton = Newton(problem, tol=newton_tol)
+    scales = scales or default_scales(problem, history, control)
+    x = problem.gf.vec.FV().NumPy()
+    x[:] = 0.0
+    problem.set_history(np.zeros(problem.V.ndof), np.zeros(problem.V.ndof))
+    pblk, ublk = problem.blocks["p"], problem.blocks["u"]
+    t_end = float(history.t_end)
+    bps = [b for b in np.asarray(history.breakpoints, float) if b > 0]
+    seg0 = bps[0] if bps else t_end
+    dt = dt0 or min(seg0, t_end) * RESTART_FRACTION
+    dt_max = dt_max or t_end / 4
+    t, steps, rejected, cutbacks_total = 0.0, 0, 0, 0
+    rec_t, rec_d, rec_f, rec_ff, rec_it = [0.0], [0.0], [0.0], [0.0], [0]
+    seg_ts, seg_xs, seg_obs = [0.0], [x.copy()], [0.0]     # states since the last breakpoint
+    dt_prev = None
+    obs_scale, p_scale = scales["obs"], scales["p"]
+    wall0 = time.perf_counter()
+    while t < t_end * (1 - 1e-12):
+        nb = next(b for b in bps if b > t * (1 + 1e-12) + 1e-15)
+        h = min(dt, dt_max, nb - t)
+        if h < nb - t < 1.5 * h:                # avoid a sliver step before the breakpoint
+            h = (nb - t) / 2
+        q = 1 if len(seg_ts) < 3 else order
+        for cut in range(max_cutbacks + 1):
+            tn = t + h
+            if q == 1:
+                theta, c1, c2 = h, 1.0, 0.0
+            else:
+                om = h / dt_prev
+                theta, c1, c2 = h * (1 + om) / (1 + 2 * om), (1 + om) ** 2 / (1 + 2 * om), \
+                    -om ** 2 / (1 + 2 * om)
+            problem.theta.Set(theta)
+            problem.c1.Set(c1)
+            problem.c2.Set(c2)
+            # predictor: extrapolate the last q+1 states (initial guess and error estimate)
+            npred = min(len(seg_ts), q + 1)
+            xpred = _extrapolate(seg_ts[-npred:], seg_xs[-npred:], tn) if npred > 1 else seg_xs[-1]
+            x[:] = xpred
+            load = float(history(tn))
+            if force_control:
+                problem.load.Set(load / problem.force_factor)
+            else:
+                problem.set_delta(load)
+            key = (round(theta, 14), force_control, tuple(problem.model.values.values()))
+            rep = newton.solve(free, scales=scales["blocks"], key=key)
+            if rep.converged:
+                break
+            cutbacks_total += 1
+            h /= 4
+        else:
+            raise SolverError(
+                f"Newton did not converge at t = {t:.6g} s even with step {h:.3g} s "
+                f"({rep.reason}); check the parameters (e.g. very large M or tiny permeability) "
+                f"or refine the mesh", time=t, dt=h)
+        obs = problem.delta if force_control else problem.force
+        est = 0.0
+        if npred == q + 1:
+            pred_obs = _extrapolate(seg_ts[-npred:], seg_obs[-npred:], tn)
+            o_sc = max(obs_scale, max(abs(o) for o in seg_obs + [obs]))
+            p_now = np.max(np.abs(x[pblk]), initial=0.0)
+            p_sc = max(p_scale, p_now)
+            est = KAPPA[q] * max(abs(obs - pred_obs) / (rtol * o_sc), P_WEIGHT *
+                                 np.max(np.abs(x[pblk] - xpred[pblk]), initial=0.0) / (rtol * p_sc))
+        if est > 1.0:
+            rejected += 1
+            x[:] = seg_xs[-1]
+            dt = h * max(0.2, 0.9 * est ** (-1.0 / (q + 1)))
+            continue
+        # accept
+        t = tn
+        steps += 1
+        problem.push_history()
+        rec_t.append(t)
+        rec_d.append(problem.delta)
+        rec_f.append(problem.force)
+        rec_ff.append(problem.fluid_force)
+        rec_it.append(rep.iterations)
+        seg_ts.append(t)
+        seg_xs.append(x.copy())
+        seg_obs.append(obs)
+        if len(seg_ts) > 4:
+            del seg_ts[0], seg_xs[0], seg_obs[0]
+        dt_prev = h
+        if on_step is not None:
+            on_step(problem, t)
+        if progress is not None:
+            progress(t, t_end, steps)
+        if abs(t - nb) <= 1e-12 * max(1.0, nb):
+            t = nb
+            seg_ts, seg_xs, seg_obs = [t], [x.copy()], [obs]
+            following = [b for b in bps if b > t * (1 + 1e-12)]
+            dt = ((following[0] - t) if following else t_end) * RESTART_FRACTION
+            continue
+        # step-size update on a ladder of factors 2 (lets linear problems reuse factorisations)
+        fac = 0.9 * est ** (-1.0 / (q + 1)) if est > 0 else 10.0
+        if npred < q + 1:            # first step after a restart: no estimate yet
+            fac = 1.0
+        dt = h * (4.0 if fac >= 4.0 else 2.0 if fac >= 2.0 else 1.0 if fac >= 1.0 else max(0.25, fac))
+    wall = time.perf_counter() - wall0
+    stats = dict(steps=steps, rejected=rejected, cutbacks=cutbacks_total,
+                 newton_iterations=int(np.sum(rec_it)), factorisations=newton.total_factorisations,
+                 dofs=problem.ndof, wall_time=round(wall, 4), timers=newton.timers.as_dict())
+    return Trajectory(np.array(rec_t), np.array(rec_d), np.array(rec_f), np.array(rec_ff),
+                      np.array(rec_it), stats)
+
+
+def default_scales(problem, history, control: str) -> dict:
+    """Reference magnitudes for Newton's increment test and the error estimate.
+
+    displacement control: u_ref = peak platen displacement; force control: u_ref from the
+    drained response  F / (E * A_platen) * thickness.  p_ref = E * u_ref / thickness.
+    """
+    E = problem.model.values["E"]
+    h = problem.thickness
+    peak = float(np.max(np.abs(history.values))) or 1.0
+    if control == "displacement":
+        u_ref = peak
+        p_ref = E * u_ref / h
+        obs = p_ref * problem.platen_measure * problem.force_factor
+    else:
+        p_ref = peak / (problem.platen_measure * problem.force_factor)
+        u_ref = p_ref / E * h
+        obs = u_ref
+    return {"obs": obs, "p": p_ref,
+            "blocks": {"u": u_ref, "p": p_ref, "l": p_ref, "d": u_ref}}

@@ -143,82 +143,76 @@ def _n_images(tau_max):
 # ----------------------------------------------------------------------------------------------
 # theta-type series (exact short-time forms)
 # ----------------------------------------------------------------------------------------------
-def _half_Q(tau):
-    """Q(tau) = int_0^tau S = sum_{n>=1} 2 (1 - exp(-b_n^2 tau))/b_n^4, b_n = (n - 1/2) pi; Q(inf) = 1/3.
-
-    Short time: Q = tau - (4 tau)^(3/2) [i3erfc(0) + 2 sum_{k>=1} (-1)^k i3erfc(k/sqrt(tau))]
-    (time integration raises the order of the repeated erfc integral by two).
-    """
+def _two_branch(tau, short, long):
+    """Evaluate ``short`` for tau <= _TAU_SWITCH and ``long`` above (tau >= 0 array)."""
     tau = np.asarray(tau, dtype=float)
     out = np.empty_like(tau)
     lo = tau <= _TAU_SWITCH
     if np.any(lo):
-        x = tau[lo]
-        sq = np.sqrt(x)
-        acc = np.full_like(x, _I3ERFC0)
-        for k in range(1, _n_images(min(float(x.max()), _TAU_SWITCH)) + 1):
-            z = np.full_like(x, np.inf)
-            np.divide(k, sq, out=z, where=x > 0)
-            acc += 2.0 * (-1) ** k * _inerfc(3, z)
-        out[lo] = x - 8.0 * x * sq * acc
-    hi = ~lo
-    if np.any(hi):
-        x = tau[hi]
-        b = (np.arange(1, _n_fourier(0.5, float(x.min())) + 1) - 0.5) * math.pi
-        out[hi] = 1.0 / 3.0 - (2.0 / b**4 * np.exp(-np.outer(x, b**2))).sum(axis=1)
+        out[lo] = short(tau[lo])
+    if np.any(~lo):
+        out[~lo] = long(tau[~lo])
     return out
 
 
-def _full_g(tau):
-    """g(tau) = sum_{n>=1} (1 - exp(-n^2 pi^2 tau))/(n^2 pi^2);  g(inf) = 1/6.
+def _images(x, order, alternating):
+    """sum_{k>=1} s_k i^order erfc(k/sqrt(x)), s_k = (-1)^k if alternating else 1 (0 <= x <= 1)."""
+    sq = np.sqrt(x)
+    acc = np.zeros_like(x)
+    for k in range(1, _n_images(float(x.max())) + 1):
+        z = np.full_like(x, np.inf)
+        np.divide(k, sq, out=z, where=x > 0)
+        acc += (-1.0) ** k * _inerfc(order, z) if alternating else _inerfc(order, z)
+    return acc
 
-    Short time (Poisson summation of g' = sum_{n>=1} exp(-n^2 pi^2 tau)):
-    g = sqrt(tau/pi) - tau/2 + 2 sqrt(tau) sum_{k>=1} ierfc(k/sqrt(tau)).
-    """
-    tau = np.asarray(tau, dtype=float)
-    out = np.empty_like(tau)
-    lo = tau <= _TAU_SWITCH
-    if np.any(lo):
-        x = tau[lo]
-        sq = np.sqrt(x)
-        acc = np.full_like(x, 0.5 * _IERFC0)
-        for k in range(1, _n_images(min(float(x.max()), _TAU_SWITCH)) + 1):
-            z = np.full_like(x, np.inf)
-            np.divide(k, sq, out=z, where=x > 0)
-            acc += _inerfc(1, z)
-        out[lo] = 2.0 * sq * acc - 0.5 * x
-    hi = ~lo
-    if np.any(hi):
-        x = tau[hi]
-        b = np.arange(1, _n_fourier(1.0, float(x.min())) + 1) * math.pi
-        out[hi] = 1.0 / 6.0 - (np.exp(-np.outer(x, b**2)) / b**2).sum(axis=1)
-    return out
+
+def _fourier(x, b, weight):
+    """sum_n weight(b_n) exp(-b_n^2 x) for arrays x (rows) and b (terms)."""
+    return np.exp(-np.multiply.outer(x, b**2)) @ weight(b)
+
+
+def _b_half(x):
+    return (np.arange(1, _n_fourier(0.5, float(x.min())) + 1) - 0.5) * math.pi
+
+
+def _b_full(x):
+    return np.arange(1, _n_fourier(1.0, float(x.min())) + 1) * math.pi
 
 
 def _half_S(tau):
     """S(tau) = sum_{n>=1} 2 exp(-b_n^2 tau)/b_n^2, b_n = (n - 1/2) pi;  S(0) = 1.
 
-    Short time (Poisson summation of dS/dtau = -(pi tau)^(-1/2) sum_k (-1)^k exp(-k^2/tau)):
+    Short time, from Poisson summation of dS/dtau = -(pi tau)^(-1/2) sum_{k in Z} (-1)^k exp(-k^2/tau):
     S = 1 - sqrt(4 tau) [ierfc(0) + 2 sum_{k>=1} (-1)^k ierfc(k/sqrt(tau))].
     """
-    tau = np.asarray(tau, dtype=float)
-    out = np.empty_like(tau)
-    lo = tau <= _TAU_SWITCH
-    if np.any(lo):
-        x = tau[lo]
-        sq = np.sqrt(x)
-        acc = np.full_like(x, _IERFC0)
-        for k in range(1, _n_images(min(float(x.max()), _TAU_SWITCH)) + 1):
-            z = np.full_like(x, np.inf)
-            np.divide(k, sq, out=z, where=x > 0)
-            acc += 2.0 * (-1) ** k * _inerfc(1, z)
-        out[lo] = 1.0 - 2.0 * sq * acc
-    hi = ~lo
-    if np.any(hi):
-        x = tau[hi]
-        b = (np.arange(1, _n_fourier(0.5, float(x.min())) + 1) - 0.5) * math.pi
-        out[hi] = (2.0 / b**2 * np.exp(-np.outer(x, b**2))).sum(axis=1)
-    return out
+    return _two_branch(
+        tau,
+        lambda x: 1.0 - 2.0 * np.sqrt(x) * (_IERFC0 + 2.0 * _images(x, 1, True)),
+        lambda x: _fourier(x, _b_half(x), lambda b: 2.0 / b**2))
+
+
+def _half_Q(tau):
+    """Q(tau) = int_0^tau S = sum_{n>=1} 2 (1 - exp(-b_n^2 tau))/b_n^4, b_n = (n - 1/2) pi; Q(inf) = 1/3.
+
+    Short time: Q = tau - (4 tau)^(3/2) [i3erfc(0) + 2 sum_{k>=1} (-1)^k i3erfc(k/sqrt(tau))]
+    (a time integral raises the order of the repeated erfc integral by two).
+    """
+    return _two_branch(
+        tau,
+        lambda x: x - 8.0 * x * np.sqrt(x) * (_I3ERFC0 + 2.0 * _images(x, 3, True)),
+        lambda x: 1.0 / 3.0 - _fourier(x, _b_half(x), lambda b: 2.0 / b**4))
+
+
+def _full_g(tau):
+    """g(tau) = sum_{n>=1} (1 - exp(-n^2 pi^2 tau))/(n^2 pi^2);  g(inf) = sum 1/(n^2 pi^2) = 1/6.
+
+    Short time, from Poisson summation of g' = sum_{n>=1} exp(-n^2 pi^2 tau):
+    g = sqrt(tau/pi) - tau/2 + 2 sqrt(tau) sum_{k>=1} ierfc(k/sqrt(tau)).
+    """
+    return _two_branch(
+        tau,
+        lambda x: np.sqrt(x / math.pi) - 0.5 * x + 2.0 * np.sqrt(x) * _images(x, 1, False),
+        lambda x: 1.0 / 6.0 - _fourier(x, _b_full(x), lambda b: 1.0 / b**2))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -50,6 +50,12 @@ class Effect:
         """Extra strain-energy density (MPa) of the solid, or None."""
         return None
 
+    def residual(self, fc):
+        """Extra residual integrand (per unit reference volume, with test functions ``fc.v`` /
+        ``fc.q``), or None: for terms that are not an energy, e.g. viscoelastic stresses with
+        internal variables (``fc.history_field``, ``fc.on_accept``, ``fc.dt``)."""
+        return None
+
     def __repr__(self):
         return f"{type(self).__name__}()"
 

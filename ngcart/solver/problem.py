@@ -7,11 +7,8 @@ Unknowns (one compound space, forms built once):
   delta  NumberSpace            platen displacement, positive in compression (mm); prescribed
                                 (displacement control) or unknown with  int lam dA = F  (force control)
 
-Equations per time step (total Lagrangian when finite; time discretised by the BDF formula
-  d/dt vol ~ (vol - c1 vol_{n-1} - c2 vol_{n-2}) / theta):
-  stationarity of  int [psi(F) - p (vol - c1 vol1 - c2 vol2)] dV + int lam (u_y + delta) dA - F delta
-  plus the Darcy residual  - theta int k J C^-1 Grad p . Grad q dV   (mass balance, Mow 1980).
-Multiplying the mass balance by -theta keeps the linear system symmetric for constant k.
+The volume terms are those of :mod:`ngcart.solver.forms`; the platen adds the stationarity of
+  int lam (u_y + delta) dA - F delta.
 """
 from __future__ import annotations
 
@@ -20,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 import ngsolve as ngs
 from ngsolve import BilinearForm, GridFunction, H1, InnerProduct, LinearForm, NumberSpace, \
-    Parameter, Variation, VectorH1, ds, dx, y
+    Parameter, Variation, VectorH1, ds
 
-from ..kinematics import kinematics, measure, scalar_gradient
+from .forms import FormContext, add_biphasic_terms
 
 
 @dataclass(frozen=True)
@@ -59,8 +56,7 @@ class BiphasicProblem:
         self.V = V
         self.gf = GridFunction(self.X)
         self.u_hist = (GridFunction(V), GridFunction(V))
-        # time-integration coefficients and loads (set every step, forms stay)
-        self.theta, self.c1, self.c2 = Parameter(1.0), Parameter(1.0), Parameter(0.0)
+        # loads (set every step, forms stay); step coefficients live in self.fc
         self.load = Parameter(0.0)          # platen force of the computational domain (force control)
         offs = np.cumsum([0] + [s.ndof for s in (V, Q, L, N)])
         self.blocks = {name: slice(offs[i], offs[i + 1]) for i, name in enumerate("upld")}
@@ -69,26 +65,17 @@ class BiphasicProblem:
 
     # -- forms ------------------------------------------------------------------------------
     def _build_forms(self):
-        model, axi = self.model, self.axisymmetric
         (u, p, lam, delta), (v, q, mu, eps_) = self.X.TnT()
-        w = measure(axi)
-        finite = model.finite
-        kin = kinematics(u, axisymmetric=axi, finite=finite)
-        kin1, kin2 = (kinematics(g, axisymmetric=axi, finite=finite) for g in self.u_hist)
-        ctx = model.context(depth=(self.thickness - y) / self.thickness, axisymmetric=axi)
-        self.ctx = ctx
-        vol_hist = self.c1 * kin1.vol + self.c2 * kin2.vol
-        energy = (model.solid_energy(kin, ctx) - p * kin.vol) * w
-        k = model.permeability(kin, ctx)
-        darcy = self.theta * k * InnerProduct(kin.darcy_tensor() * scalar_gradient(p),
-                                              scalar_gradient(q)) * w
+        fc = FormContext(self.mesh, self.model, self.order, self.axisymmetric, self.thickness,
+                         u, p, v, q, self.u_hist)
+        self.fc = fc
+        self.theta, self.c1, self.c2, self.dt = fc.theta, fc.c1, fc.c2, fc.dt
+        w = fc.w
+        a = BilinearForm(self.X)
+        add_biphasic_terms(a, fc, self._compiled)
         platen = self.bnd.platen
         self.platen_measure = ngs.Integrate(w, self.mesh, ngs.BND,
                                             definedon=self.mesh.Boundaries(platen))
-        a = BilinearForm(self.X)
-        a += Variation(self._compiled(energy) * dx)
-        a += self._compiled(vol_hist * q * w) * dx      # history part of -p (vol - vol_hist)
-        a += self._compiled(-darcy) * dx
         a += Variation((lam * (u[1] + delta) - self.load / self.platen_measure * delta) * w
                        * ds(platen))
         self.a = a
@@ -100,7 +87,6 @@ class BiphasicProblem:
         f_force.Assemble()
         f_fluid.Assemble()
         self._f_force, self._f_fluid = f_force.vec, f_fluid.vec
-        self.kin = kin
 
     def _compiled(self, cf):
         return cf.Compile(realcompile=True, wait=True) if self.jit else cf.Compile()
@@ -137,15 +123,21 @@ class BiphasicProblem:
     def pressure(self):
         return self.gf.components[1]
 
-    def push_history(self):
-        """After an accepted step: u_{n-2} <- u_{n-1} <- u_n."""
+    def accept(self):
+        """After an accepted step: update internal variables, then u_{n-2} <- u_{n-1} <- u_n."""
+        for fn in self.fc.accept_callbacks:
+            fn()
         u1, u2 = self.u_hist
         u2.vec.data = u1.vec
         u1.vec.data = self.gf.components[0].vec
 
-    def set_history(self, u1_vec, u2_vec):
-        self.u_hist[0].vec.FV().NumPy()[:] = u1_vec
-        self.u_hist[1].vec.FV().NumPy()[:] = u2_vec
+    def reset(self):
+        """Back to the undeformed, unloaded state at t = 0."""
+        self.gf.vec[:] = 0.0
+        for g in self.u_hist:
+            g.vec[:] = 0.0
+        for fn in self.fc.reset_callbacks:
+            fn()
 
     @property
     def ndof(self) -> int:

@@ -57,12 +57,15 @@ def _extrapolate(ts, xs, t):
 def integrate(problem, history, *, control: str = "displacement", rtol: float = 1e-4,
               order: int = 2, dt0: float | None = None, dt_max: float | None = None,
               newton_tol: float = 1e-9, max_cutbacks: int = 8, scales: dict | None = None,
-              progress=None, on_step=None) -> Trajectory:
+              progress=None, on_step=None, times=None) -> Trajectory:
     """Integrate ``problem`` over ``history`` (a :class:`ngcart.protocol.LoadHistory`).
 
     control: "displacement" (history gives delta(t), mm) or "force" (history gives F(t) of the
     specimen, N or N/mm).  rtol: relative local-error target of the observables per step.
     progress(t, t_end, steps) and on_step(problem, t) are optional callbacks.
+    times: replay this time grid (e.g. the grid of an earlier adaptive run) without error
+    control, so that runs with perturbed parameters differ only by the parameters (finite-
+    difference sensitivities); it must contain the history's breakpoints.
     """
     if control not in ("displacement", "force"):
         raise ValueError(f"control must be 'displacement' or 'force', not {control!r}")
@@ -73,8 +76,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     newton = Newton(problem, tol=newton_tol)
     scales = scales or default_scales(problem, history, control)
     x = problem.gf.vec.FV().NumPy()
-    x[:] = 0.0
-    problem.set_history(np.zeros(problem.V.ndof), np.zeros(problem.V.ndof))
+    problem.reset()
     pblk, ublk = problem.blocks["p"], problem.blocks["u"]
     t_end = float(history.t_end)
     bps = [b for b in np.asarray(history.breakpoints, float) if b > 0]
@@ -86,14 +88,21 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     seg_ts, seg_xs, seg_obs = [0.0], [x.copy()], [0.0]     # states since the last breakpoint
     dt_prev = None
     obs_scale, p_scale = scales["obs"], scales["p"]
+    grid = None if times is None else np.asarray(times, float)
+    if grid is not None:
+        _check_grid(grid, bps)
+        t_end = float(grid[-1])
     wall0 = time.perf_counter()
     while t < t_end * (1 - 1e-12):
         nb = next(b for b in bps if b > t * (1 + 1e-12) + 1e-15)
-        h = min(dt, dt_max, nb - t)
-        if h < nb - t < 1.5 * h:                # avoid a sliver step before the breakpoint
-            h = (nb - t) / 2
+        if grid is None:
+            h = min(dt, dt_max, nb - t)
+            if h < nb - t < 1.5 * h:                # avoid a sliver step before the breakpoint
+                h = (nb - t) / 2
+        else:
+            h = grid[steps + 1] - t
         q = 1 if len(seg_ts) < 3 else order
-        for cut in range(max_cutbacks + 1):
+        for cut in range(max_cutbacks + 1 if grid is None else 1):
             tn = t + h
             if q == 1:
                 theta, c1, c2 = h, 1.0, 0.0
@@ -102,6 +111,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
                 theta, c1, c2 = h * (1 + om) / (1 + 2 * om), (1 + om) ** 2 / (1 + 2 * om), \
                     -om ** 2 / (1 + 2 * om)
             problem.theta.Set(theta)
+            problem.dt.Set(h)
             problem.c1.Set(c1)
             problem.c2.Set(c2)
             # predictor: extrapolate the last q+1 states (initial guess and error estimate)
@@ -133,7 +143,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             p_sc = max(p_scale, p_now)
             est = KAPPA[q] * max(abs(obs - pred_obs) / (rtol * o_sc), P_WEIGHT *
                                  np.max(np.abs(x[pblk] - xpred[pblk]), initial=0.0) / (rtol * p_sc))
-        if est > 1.0:
+        if est > 1.0 and grid is None:
             rejected += 1
             x[:] = seg_xs[-1]
             dt = h * max(0.2, 0.9 * est ** (-1.0 / (q + 1)))
@@ -141,7 +151,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         # accept
         t = tn
         steps += 1
-        problem.push_history()
+        problem.accept()
         rec_t.append(t)
         rec_d.append(problem.delta)
         rec_f.append(problem.force)
@@ -157,6 +167,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             on_step(problem, t)
         if progress is not None:
             progress(t, t_end, steps)
+        if grid is not None:
+            t = grid[steps]
         if abs(t - nb) <= 1e-12 * max(1.0, nb):
             t = nb
             seg_ts, seg_xs, seg_obs = [t], [x.copy()], [obs]
@@ -174,6 +186,14 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
                  dofs=problem.ndof, wall_time=round(wall, 4), timers=newton.timers.as_dict())
     return Trajectory(np.array(rec_t), np.array(rec_d), np.array(rec_f), np.array(rec_ff),
                       np.array(rec_it), stats)
+
+
+def _check_grid(grid, bps):
+    if grid[0] != 0.0 or np.any(np.diff(grid) <= 0):
+        raise ValueError("a replayed time grid must start at 0 and increase strictly")
+    missing = [b for b in bps if np.min(np.abs(grid - b)) > 1e-12 * max(1.0, b)]
+    if missing:
+        raise ValueError(f"the replayed time grid misses the load breakpoints {missing}")
 
 
 def default_scales(problem, history, control: str) -> dict:

@@ -1,0 +1,108 @@
+"""The forward map of the measurement loop: parameter values -> predicted curves of all runs.
+
+The observable is the platen force under displacement control and the platen displacement
+under force control, evaluated at each run's sample times (its CSV times, or the solver's steps
+when the run has no data).  Between time steps the solution is interpolated by a monotone cubic
+(PCHIP); breakpoints of the load are time steps, so kinks are not smoothed.
+
+Sensitivities are finite differences on a frozen time grid: the adaptive grid of the base run
+is replayed for every perturbed run, and Newton is converged to ``newton_tol`` (1e-10 relative
+increment), so the difference quotient carries truncation error O(step) but no step-control
+noise.  Forward differences cost one run per parameter, central differences two.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from .setups import MeshOptions, build_problem
+from .solver.stepper import integrate
+
+
+class ForwardModel:
+    """``ForwardModel(experiment, model)``; ``predict(values)``, ``jacobian(values, names)``."""
+
+    def __init__(self, experiment, model, options: MeshOptions = MeshOptions(), *,
+                 rtol: float = 1e-4, newton_tol: float = 1e-10, jit: bool = False):
+        self.experiment, self.model, self.options = experiment, model, options
+        self.rtol, self.newton_tol = rtol, newton_tol
+        self.problem = build_problem(experiment.specimen, experiment.test, model, options, jit=jit)
+        self.control = experiment.test.control
+        self.observable = "force" if self.control == "displacement" else "displacement"
+        self.grids = [None] * len(experiment.runs)
+        self.trajectories = [None] * len(experiment.runs)
+        self.evaluations = 0
+
+    # -- data ------------------------------------------------------------------------------
+    def sample_times(self, i: int) -> np.ndarray:
+        run = self.experiment.runs[i]
+        if run.data is not None:
+            return run.data.time
+        traj = self.trajectories[i]
+        return traj.time if traj is not None else np.array([])
+
+    def measured(self) -> list:
+        """The measured observable of every run (None for runs without data)."""
+        out = []
+        for run in self.experiment.runs:
+            d = run.data
+            out.append(None if d is None else (d.force if self.observable == "force"
+                                               else d.displacement))
+        return out
+
+    # -- evaluation ------------------------------------------------------------------------
+    def simulate(self, values: dict | None = None, *, adapt: bool = True) -> list:
+        """Run every run; adapt=False replays the stored time grids (same steps as before)."""
+        if values:
+            self.model.set(**values)
+        out = []
+        for i, run in enumerate(self.experiment.runs):
+            grid = None if (adapt or self.grids[i] is None) else self.grids[i]
+            traj = integrate(self.problem, run.history, control=self.control, rtol=self.rtol,
+                             newton_tol=self.newton_tol, times=grid)
+            if grid is None:
+                self.grids[i] = traj.time
+            self.trajectories[i] = traj
+            out.append(traj)
+        self.evaluations += 1
+        return out
+
+    def _observe(self, traj, i):
+        y = traj.force if self.observable == "force" else traj.delta
+        ts = self.sample_times(i)
+        if ts is traj.time or self.experiment.runs[i].data is None:
+            return y.copy()
+        return PchipInterpolator(traj.time, y, extrapolate=True)(ts)
+
+    def predict(self, values: dict | None = None, *, adapt: bool = True) -> list:
+        """Predicted observable per run at its sample times."""
+        trajs = self.simulate(values, adapt=adapt)
+        return [self._observe(tr, i) for i, tr in enumerate(trajs)]
+
+    def jacobian(self, values: dict, names, *, log_names=(), rel_step: float = 1e-5,
+                 central: bool = False):
+        """(prediction, [d prediction_i / d theta]) with theta = log(value) for ``log_names``.
+
+        The base run adapts its grid; the perturbed runs replay it.  Returns the prediction at
+        ``values`` and per run an array of shape (n_samples_i, len(names)).
+        """
+        values = dict(self.model.values, **values)
+        base = self.predict(values, adapt=True)
+        jac = [np.zeros((len(b), len(names))) for b in base]
+        for j, name in enumerate(names):
+            v0 = values[name]
+            is_log = name in log_names
+            step = rel_step * (1.0 if is_log else max(abs(v0), 1e-12))
+            def at(s):
+                v = v0 * np.exp(s) if is_log else v0 + s
+                return self.predict(dict(values, **{name: v}), adapt=False)
+            plus = at(step)
+            if central:
+                minus = at(-step)
+                cols = [(p - m) / (2 * step) for p, m in zip(plus, minus)]
+            else:
+                cols = [(p - b) / step for p, b in zip(plus, base)]
+            for i, c in enumerate(cols):
+                jac[i][:, j] = c
+        self.model.set(**values)
+        return base, jac

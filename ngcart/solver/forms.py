@@ -1,0 +1,90 @@
+"""The volume terms of the biphasic model, shared by every loading device (platen, indenter).
+
+Per time step (total Lagrangian when finite; the mass balance is discretised by a BDF formula
+  d/dt vol ~ (vol - c1 vol_{n-1} - c2 vol_{n-2}) / theta  and multiplied by -theta):
+  stationarity of   int [psi(F) - p vol] dV                       (solid + pressure coupling)
+  plus residuals    int (c1 vol1 + c2 vol2) q dV                  (history part of -p (vol - vol_hist))
+                  - theta int k J C^-1 Grad p . Grad q dV         (Darcy, Q = -k J C^-1 Grad p)
+                  + each effect's own residual term.
+With constant k the linearised system is symmetric (Mow et al. 1980, mixture theory with
+incompressible constituents; total Lagrangian pull-back as in FEBio's biphasic solver).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ngsolve import L2, GridFunction, InnerProduct, Parameter, Variation, dx, y
+
+from ..kinematics import kinematics, measure, scalar_gradient
+
+
+@dataclass
+class FormContext:
+    """Everything a term needs: symbols, step parameters, history, and the model context.
+
+    dt: the current step size (s); theta, c1, c2: BDF coefficients; u_hist: displacements at
+    t_{n-1}, t_{n-2}; kin / kin_prev: kinematics of the trial function and of u_{n-1}.
+    Effects that carry internal variables ask for them with :meth:`history_field` and update
+    them in a callback registered with :meth:`on_accept` (called after every accepted step).
+    """
+
+    mesh: object
+    model: object
+    order: int
+    axisymmetric: bool
+    thickness: float
+    u: object
+    p: object
+    v: object
+    q: object
+    u_hist: tuple
+    dt: Parameter = field(default_factory=lambda: Parameter(1.0))
+    theta: Parameter = field(default_factory=lambda: Parameter(1.0))
+    c1: Parameter = field(default_factory=lambda: Parameter(1.0))
+    c2: Parameter = field(default_factory=lambda: Parameter(0.0))
+    accept_callbacks: list = field(default_factory=list)
+    reset_callbacks: list = field(default_factory=list)
+
+    def __post_init__(self):
+        axi, finite = self.axisymmetric, self.model.finite
+        self.w = measure(axi)
+        self.kin = kinematics(self.u, axisymmetric=axi, finite=finite)
+        self.kin_hist = tuple(kinematics(g, axisymmetric=axi, finite=finite) for g in self.u_hist)
+        self.ctx = self.model.context(depth=(self.thickness - y) / self.thickness, axisymmetric=axi)
+
+    @property
+    def kin_prev(self):
+        return self.kin_hist[0]
+
+    def history_field(self, components: int = 9) -> GridFunction:
+        """A discontinuous field (L2, order 2k) for an internal variable; zeroed on reset."""
+        gf = GridFunction(L2(self.mesh, order=2 * self.order, dim=components))
+        self.reset_callbacks.append(lambda: gf.vec.FV().NumPy().fill(0.0))
+        return gf
+
+    def on_accept(self, fn):
+        self.accept_callbacks.append(fn)
+
+    def on_reset(self, fn):
+        self.reset_callbacks.append(fn)
+
+
+def add_biphasic_terms(a, fc: FormContext, compiled):
+    """Add the solid, coupling, Darcy and effect terms to the BilinearForm ``a``.
+
+    ``compiled(cf)`` compiles an integrand (``cf.Compile()``, optionally to machine code).
+    """
+    model, kin, w, p, q = fc.model, fc.kin, fc.w, fc.p, fc.q
+    vol_hist = fc.c1 * fc.kin_hist[0].vol + fc.c2 * fc.kin_hist[1].vol
+    energy = (model.solid_energy(kin, fc.ctx) - p * kin.vol) * w
+    k = model.permeability(kin, fc.ctx)
+    darcy = fc.theta * k * InnerProduct(kin.darcy_tensor() * scalar_gradient(p),
+                                        scalar_gradient(q)) * w
+    a += Variation(compiled(energy) * dx)
+    a += compiled(vol_hist * q * w) * dx
+    a += compiled(-darcy) * dx
+    for effect in model.effects:
+        term = effect.residual(fc)
+        if term is not None:
+            a += compiled(term * w) * dx
+    return a

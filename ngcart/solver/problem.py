@@ -100,6 +100,14 @@ class BiphasicProblem:
     def set_delta(self, value: float):
         self.gf.vec[self.delta_dof] = value
 
+    def prepare(self, t: float):
+        """Called before every step attempt at time t (moving devices update themselves here)."""
+
+    @property
+    def loaded_area(self) -> float:
+        """Area (or length per mm depth) over which the device loads the specimen."""
+        return self.platen_measure * self.force_factor
+
     # -- observables ------------------------------------------------------------------------
     @property
     def delta(self) -> float:

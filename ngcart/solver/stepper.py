@@ -10,6 +10,11 @@ corrector and the polynomial extrapolation of the previous states (Milne's devic
 where obs is the platen force (displacement control) or the platen displacement (force control).
 Steps land on every breakpoint of the load history (where its slope jumps); after one the order
 restarts at 1.  Newton failures cut the step back by 4, at most ``max_cutbacks`` times.
+
+A loading device ("problem") provides: gf, V, model, thickness, ndof, blocks (name -> slice of
+the dof vector, names u p l d), theta/c1/c2/dt Parameters, load Parameter, set_delta(),
+free_dofs(force_control), prepare(t), accept(), reset(), delta, force, fluid_force,
+loaded_area, force_factor.  See :class:`ngcart.solver.problem.BiphasicProblem`.
 """
 from __future__ import annotations
 
@@ -119,6 +124,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             xpred = _extrapolate(seg_ts[-npred:], seg_xs[-npred:], tn) if npred > 1 else seg_xs[-1]
             x[:] = xpred
             load = float(history(tn))
+            problem.prepare(tn)
             if force_control:
                 problem.load.Set(load / problem.force_factor)
             else:
@@ -200,17 +206,20 @@ def default_scales(problem, history, control: str) -> dict:
     """Reference magnitudes for Newton's increment test and the error estimate.
 
     displacement control: u_ref = peak platen displacement; force control: u_ref from the
-    drained response  F / (E * A_platen) * thickness.  p_ref = E * u_ref / thickness.
+    drained response  F / (E * A) * thickness.  p_ref = E * u_ref / thickness.  A is the
+    problem's ``loaded_area`` (platen area of the specimen; an estimated contact area for
+    an indenter).
     """
     E = problem.model.values["E"]
     h = problem.thickness
     peak = float(np.max(np.abs(history.values))) or 1.0
+    area = problem.loaded_area
     if control == "displacement":
         u_ref = peak
         p_ref = E * u_ref / h
-        obs = p_ref * problem.platen_measure * problem.force_factor
+        obs = p_ref * area
     else:
-        p_ref = peak / (problem.platen_measure * problem.force_factor)
+        p_ref = peak / area
         u_ref = p_ref / E * h
         obs = u_ref
     return {"obs": obs, "p": p_ref,

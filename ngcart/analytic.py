@@ -37,7 +37,7 @@ from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import brentq
-from scipy.special import erfc, erfcx, j0, j1, jn_zeros
+from scipy.special import erfcx, j0, j1, jn_zeros
 
 from .errors import InputError
 
@@ -63,6 +63,8 @@ _EXP_CUT = 40.0
 _TAU_SWITCH = 1.0
 #: exact roots used in the axisymmetric series before the asymptotic tail integral takes over
 _N_ROOTS_MAX = 4000
+#: dimensionless times beyond this are equilibrium to all digits (avoids overflow in tau*alpha^2)
+_TAU_BIG = 1e100
 #: fewest exact roots used (keeps the asymptotic-tail error of the ramp kernel < 1e-14)
 _N_ROOTS_MIN = 256
 
@@ -145,7 +147,7 @@ def _n_images(tau_max):
 # ----------------------------------------------------------------------------------------------
 def _two_branch(tau, short, long):
     """Evaluate ``short`` for tau <= _TAU_SWITCH and ``long`` above (tau >= 0 array)."""
-    tau = np.asarray(tau, dtype=float)
+    tau = np.minimum(np.asarray(tau, dtype=float), _TAU_BIG)
     out = np.empty_like(tau)
     lo = tau <= _TAU_SWITCH
     if np.any(lo):
@@ -189,6 +191,14 @@ def _half_S(tau):
         tau,
         lambda x: 1.0 - 2.0 * np.sqrt(x) * (_IERFC0 + 2.0 * _images(x, 1, True)),
         lambda x: _fourier(x, _b_half(x), lambda b: 2.0 / b**2))
+
+
+def _half_F(tau):
+    """F(tau) = 1 - S(tau), evaluated without cancellation at small tau (creep function)."""
+    return _two_branch(
+        tau,
+        lambda x: 2.0 * np.sqrt(x) * (_IERFC0 + 2.0 * _images(x, 1, True)),
+        lambda x: 1.0 - _fourier(x, _b_half(x), lambda b: 2.0 / b**2))
 
 
 def _half_Q(tau):
@@ -239,7 +249,7 @@ def confined_creep(t, sigma0, h, HA, k):
     HA = _positive("HA", HA, "MPa")
     k = _positive("k", k, "mm^4/(N s)")
     tau = np.maximum(t, 0.0) * HA * k / h**2
-    return _out(sigma0 * h / HA * (1.0 - _half_S(tau)))
+    return _out(sigma0 * h / HA * _half_F(tau))
 
 
 def confined_ramp_relaxation(t, eps0, t0, h, HA, k):
@@ -417,6 +427,7 @@ def _n_roots(tau_min, n_max=_N_ROOTS_MAX):
 
 def _axi_step_series(modes, tau, n_max=_N_ROOTS_MAX):
     """sum_n B_n exp(-alpha_n^2 tau) incl. the asymptotic tail (tau >= 0 array)."""
+    tau = np.minimum(tau, _TAU_BIG)
     n = _n_roots(float(tau.min()) if tau.size else 1.0, n_max)
     al, B = modes.alpha[:n], modes.B[:n]
     s = np.exp(-np.multiply.outer(tau, al**2)) @ B
@@ -426,6 +437,7 @@ def _axi_step_series(modes, tau, n_max=_N_ROOTS_MAX):
 
 def _axi_ramp_series(modes, tau, n_max=_N_ROOTS_MAX):
     """sum_n B_n (1 - exp(-alpha_n^2 tau))/alpha_n^2 incl. the asymptotic tail (tau >= 0 array)."""
+    tau = np.minimum(tau, _TAU_BIG)
     pos = tau[tau > 0]
     n = _n_roots(float(pos.min()) if pos.size else 1.0, n_max)
     al, B = modes.alpha[:n], modes.B[:n]

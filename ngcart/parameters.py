@@ -18,6 +18,7 @@ INTERNAL_UNITS = {
     "stress": "MPa",
     "permeability": "mm^4/(N*s)",
     "seepage": "mm^3/(N*s)",
+    "speed": "mm/s",
     "dimensionless": "",
 }
 

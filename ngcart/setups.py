@@ -25,11 +25,12 @@ KINDS = ("confined-compression", "unconfined-compression")
 @dataclass(frozen=True)
 class MeshOptions:
     """maxh: element size (mm; default thickness/4, and 12 graded layers for confined columns);
-    order: Taylor-Hood k (u: k+1, p: k); grading: top/bottom element-size ratio of the column."""
+    order: Taylor-Hood k (u: k+1, p: k); grading: bottom/top element-size ratio of the column
+    (geometric layers; 100 resolves the drained-surface boundary layer of a 2 s ramp)."""
 
     maxh: float | None = None
     order: int = 2
-    grading: float = 8.0
+    grading: float = 100.0
     layers: int | None = None
 
     def check(self):

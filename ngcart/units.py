@@ -24,6 +24,7 @@ EXAMPLES = {
     "stress": '"0.44 MPa"',
     "permeability": '"29.43e-15 m^4/(N s)"',
     "seepage": '"1e-3 mm^3/(N s)"',
+    "speed": '"4 mm/s"',
     "dimensionless": '0.125 (or "12.5 %")',
 }
 

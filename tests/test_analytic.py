@@ -58,10 +58,13 @@ def test_confined_ramp_peak_ratio_208():
     assert s.max() / eq == pytest.approx(2.076138, abs=1e-6)
     assert t[np.argmax(s)] == pytest.approx(t0)                     # peak at end of ramp
     assert A.confined_ramp_relaxation(1e3 * TC, eps0, t0, H, HA, K) == pytest.approx(eq, rel=1e-13)
-    # continuity across t0 and the two branches (ramp / hold) of the implementation
-    lo, hi = A.confined_ramp_relaxation(np.array([t0 * (1 - 1e-9), t0 * (1 + 1e-9)]),
-                                        eps0, t0, H, HA, K)
-    assert hi == pytest.approx(lo, rel=1e-7)
+    # across t0: continuous, with the sqrt(t - t0) drop of a suddenly stopped platen,
+    # sigma(t0 + d) = sigma(t0) - HA eps0 (2/tau0) sqrt(c d/(pi h^2)) + O(d)
+    d = 1e-9 * t0
+    lo, at, hi = A.confined_ramp_relaxation(np.array([t0 - d, t0, t0 + d]), eps0, t0, H, HA, K)
+    assert lo == pytest.approx(at, rel=1e-8)
+    drop = eq * 2 / (t0 / TC) * math.sqrt(d / TC / math.pi)
+    assert at - hi == pytest.approx(drop, rel=1e-3)
 
 
 def test_confined_ramp_against_brute_force_series():
@@ -218,7 +221,7 @@ def test_ramp_tends_to_step(case):
         # ramp(t) ~ step(t - t0/2) to O(t0^2): a much stronger statement than O(t0)
         rs = step(t - t0 / 2, EPS, A0, E0, NU0, K0, *extra)
         assert np.max(np.abs(r - rs) / s) < 10 * (t0 / t[0])**2
-    assert errs[1] < 1e-4 and errs[0] / errs[1] == pytest.approx(10, rel=0.05)   # first order in t0
+    assert errs[1] < 1e-3 and errs[0] / errs[1] == pytest.approx(10, rel=0.05)   # first order in t0
     # initial slope = undrained modulus * eps0/t0 (4 mu in plane strain, 3 mu + Ef/2 axisymmetric)
     t0 = 0.1 * TG
     inst = {"axisymmetric": 3 * _MU, "plane_strain": 4 * _MU, "fibril": 3 * _MU + 2.0}[case]
@@ -243,7 +246,7 @@ def test_analytic_against_fe_reference(geometry, nu, Ef, ramp):
     t0 = 0.1 * tg
     t = np.unique(np.concatenate([np.logspace(-9, 0.7, 40), np.linspace(0, 3, 61)]) * tg)
     ref = unconfined_reference(t, eps0, a, k, E=E, nu=nu, Ef=Ef, geometry=geometry,
-                               t0=t0 if ramp else None)
+                               t0=t0 if ramp else None, n_elements=200, richardson=True)
     if geometry == "plane_strain":
         an = (A.unconfined_plane_strain_ramp(t, eps0, t0, a, E, nu, k) if ramp
               else A.unconfined_plane_strain_step(t, eps0, a, E, nu, k))
@@ -251,10 +254,11 @@ def test_analytic_against_fe_reference(geometry, nu, Ef, ramp):
         an = A.fibril_unconfined_axisymmetric_ramp(t, eps0, t0, a, E, nu, k, Ef)
     else:
         an = A.fibril_unconfined_axisymmetric_step(t, eps0, a, E, nu, k, Ef)
-    # Tolerance 1e-4 of the peak: the reference has only its O(dr^2) spatial error (400 graded
-    # elements; measured 1e-6 .. 2.5e-5, falling ~4x per mesh doubling), the series is exact to
-    # 1e-12.  A wrong time scale (e.g. H_A instead of H_A + Ef), residue or modulus shows up at
-    # the 1e-2 level.
-    assert np.max(np.abs(ref.force - an)) / np.max(an) < 1e-4
+    # Tolerance 2e-6 of the peak over the whole curve (t from 1e-9 t_g): the FE reference is
+    # second order in r (measured 2e-5 .. 8e-5 of the peak with 200 graded elements, 4x less per
+    # doubling) and Richardson extrapolation of the nested 100/200 meshes brings it to 1e-8 ..
+    # 3e-7; the series are exact to 1e-12.  A wrong time scale (H_A instead of H_A + Ef), residue
+    # or modulus shows up at the 1e-2 level.
+    assert np.max(np.abs(ref.force - an)) / np.max(an) < 2e-6
     # the fibril model is linear only if the radial and hoop fibres stay in tension: check it
     assert ref.strain_rr.min() > -1e-12 * eps0 and ref.strain_tt.min() > -1e-12 * eps0

@@ -44,6 +44,8 @@ class FormContext:
     c2: Parameter = field(default_factory=lambda: Parameter(0.0))
     accept_callbacks: list = field(default_factory=list)
     reset_callbacks: list = field(default_factory=list)
+    #: the device's displacement GridFunction (the accepted u_n inside on_accept callbacks), or None
+    state: object = None
 
     def __post_init__(self):
         axi, finite = self.axisymmetric, self.model.finite

@@ -134,5 +134,12 @@ class Newton:
                 rep.residuals.append(rnorm)
                 rep.converged = True
                 return rep
+            # round-off floor: the correction stopped shrinking within 1000 x tol
+            if len(rep.corrections) > 2 and corr < 1e3 * self.tol \
+                    and corr > 0.3 * rep.corrections[-2]:
+                rep.residuals.append(rnorm)
+                rep.converged = True
+                rep.reason = "stagnated at round-off level"
+                return rep
         rep.reason = f"no convergence in {self.maxit} iterations (last correction {corr:.2e})"
         return rep

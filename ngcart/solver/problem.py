@@ -67,7 +67,7 @@ class BiphasicProblem:
     def _build_forms(self):
         (u, p, lam, delta), (v, q, mu, eps_) = self.X.TnT()
         fc = FormContext(self.mesh, self.model, self.order, self.axisymmetric, self.thickness,
-                         u, p, v, q, self.u_hist)
+                         u, p, v, q, self.u_hist, state=self.gf.components[0])
         self.fc = fc
         self.theta, self.c1, self.c2, self.dt = fc.theta, fc.c1, fc.c2, fc.dt
         w = fc.w

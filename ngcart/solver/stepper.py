@@ -27,10 +27,11 @@ from ..errors import SolverError
 from .newton import Newton
 
 KAPPA = {1: 0.5, 2: 0.25}
-#: first step after t = 0 or after a breakpoint, as a fraction of the segment that starts there:
-#: the response to a change of loading rate has a sqrt(t) layer at drained surfaces, which a
-#: first (unestimated) backward-Euler step must resolve
-RESTART_FRACTION = 1e-6
+#: first step after t = 0 or after a breakpoint, as a fraction of the shorter of the segment that
+#: starts there and the last step before it: the response to a jump of the loading rate has a
+#: sqrt(t) layer at drained surfaces, and the first (unestimated) backward-Euler step's error
+#: grows like sqrt(dt) (measured: 4e-4 s after a 2 s ramp gives 1.6e-3 of the peak, 3e-7 s 4e-5)
+RESTART_FRACTION = 1e-5
 #: weight of the pore-pressure field in the error estimate relative to the observable
 P_WEIGHT = 0.1
 
@@ -129,7 +130,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
                 problem.load.Set(load / problem.force_factor)
             else:
                 problem.set_delta(load)
-            key = (round(theta, 14), force_control, tuple(problem.model.values.values()))
+            key = (round(theta, 14), round(h, 14), force_control, tuple(problem.model.values.values()))
             rep = newton.solve(free, scales=scales["blocks"], key=key)
             if rep.converged:
                 break
@@ -179,7 +180,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             t = nb
             seg_ts, seg_xs, seg_obs = [t], [x.copy()], [obs]
             following = [b for b in bps if b > t * (1 + 1e-12)]
-            dt = ((following[0] - t) if following else t_end) * RESTART_FRACTION
+            dt = min(h, (following[0] - t) if following else t_end) * RESTART_FRACTION
             continue
         # step-size update on a ladder of factors 2 (lets linear problems reuse factorisations)
         fac = 0.9 * est ** (-1.0 / (q + 1)) if est > 0 else 10.0

@@ -1,0 +1,111 @@
+"""``fibrils``: tension-only collagen fibril network as a continuum stress (the paper's springs).
+
+Equation (strain energy added to the drained solid, per unit reference volume)
+
+    psi_f = 1/2 K sum_a <e_a>_+^2,    <e>_+ = max(e, 0) (``IfPos(e, e, 0)``),
+    e_a = a . eps . a                 (small strain)
+    e_a = |F a| - 1                   (finite strain: fibre stretch minus one)
+
+for each unit reference direction a.  The stress of one fibre family is K <e_a>_+ along a (its
+first Piola stress K <e_a>_+ F a (x) a / |F a| in finite strain), so K is the fibre modulus E_f of
+the transversely isotropic closed form: C_aa gains K.  K null 0 (no fibres); Table 1: 3.5 MPa.
+
+Directions (option ``directions``, names or 3-vectors in the solver's 3x3 convention):
+  "x"    horizontal in-plane direction (the radius r in an axisymmetric model)
+  "y"    vertical (through the thickness)
+  "hoop" (alias "z") the third direction: the circumferential direction theta of an
+         axisymmetric model; the out-of-plane z of plane strain, where the strain is zero so the
+         family never acts.
+Default: ("x", "y", "hoop").  The paper's 2D plane-strain model had horizontal and vertical
+springs (SPRINGA, tension only, one stiffness K for both).  A horizontal network in a plug is
+isotropic in the horizontal plane, so in an axisymmetric model "horizontal" means both the radial
+and the hoop direction, each with modulus K (this is the Soulhat et al. 1999 fibril-reinforced
+model: radial and hoop fibres with modulus E_f = K); in plane strain the same default reduces to
+the paper's two families.  A general vector, e.g. [1, 1, 0], is normalised.
+
+Checks (tests/test_effects_fibrils.py): unconfined compression of a plug matches the transversely
+isotropic closed form with E_f = K (instantaneous modulus 3 mu + K/2, equilibrium
+H_A - 2 lam^2/(2 lam + 2 mu + K)); in confined compression the lateral strain is zero and the
+vertical fibres are compressed, so the fibrils contribute nothing.
+
+The paper's spring stiffness K (3.5 MPa, Table 1) is a spring constant of a discrete element
+network; reading it as the continuum fibre modulus is our interpretation (the only one that is
+mesh independent), so a fitted K is a continuum modulus.
+
+Source: the seed paper, Sec. 2.4, Fig. 4, Table 1; Soulhat, Buschmann & Shirazi-Adl 1999
+(J Biomech Eng 121:340); Li et al. 1999 (Clin Biomech 14:673).
+"""
+from __future__ import annotations
+
+import math
+
+from ngsolve import CF, IfPos
+
+from ..errors import InputError
+from ..parameters import Param
+from .base import Effect, register
+
+#: direction names -> unit vectors (x/r, y, z/theta)
+DIRECTIONS = {"x": (1.0, 0.0, 0.0), "r": (1.0, 0.0, 0.0), "radial": (1.0, 0.0, 0.0),
+              "y": (0.0, 1.0, 0.0), "vertical": (0.0, 1.0, 0.0),
+              "z": (0.0, 0.0, 1.0), "hoop": (0.0, 0.0, 1.0), "theta": (0.0, 0.0, 1.0)}
+DEFAULT_DIRECTIONS = ("x", "y", "hoop")
+
+
+def unit_direction(d) -> tuple[float, float, float]:
+    """A direction name or a 2-/3-vector as a unit 3-vector."""
+    if isinstance(d, str):
+        try:
+            return DIRECTIONS[d.strip().lower()]
+        except KeyError:
+            raise InputError(f"unknown fibre direction '{d}'", where="directions",
+                             fix="use " + ", ".join(f"'{k}'" for k in DIRECTIONS)
+                             + " or a vector such as [1, 1, 0]") from None
+    try:
+        v = [float(c) for c in d]
+    except (TypeError, ValueError):
+        raise InputError(f"fibre direction {d!r} is neither a name nor a vector", where="directions",
+                         fix='write e.g. directions = ["x", "hoop", [1, 1, 0]]') from None
+    if len(v) == 2:
+        v.append(0.0)
+    n = math.sqrt(sum(c * c for c in v))
+    if len(v) != 3 or not math.isfinite(n) or n == 0:
+        raise InputError(f"fibre direction {d!r} is not a non-zero 2- or 3-vector", where="directions",
+                         fix='write e.g. [1, 1, 0]')
+    return tuple(c / n for c in v)
+
+
+@register
+class Fibrils(Effect):
+    """Tension-only fibrils psi = K/2 sum_a <e_a>_+^2, e_a = a.eps.a or |F a| - 1 [paper Fig. 4, Table 1].
+
+    K: fibre modulus (null 0); option directions (default x, y, hoop: horizontal = radial and
+    hoop in a plug, plus vertical).
+    """
+
+    name = "fibrils"
+    params = (
+        Param("K", 3.5, "stress", (0.0, 1e4), null=0.0,
+              description="tension-only fibre modulus (per direction; paper's spring stiffness)"),
+    )
+    linear = False
+    options = {"directions": 'fibre directions: names ("x", "y", "hoop"/"z") or vectors; '
+                             'default ["x", "y", "hoop"]'}
+
+    def __init__(self, directions=DEFAULT_DIRECTIONS):
+        if isinstance(directions, str) or not len(directions):
+            raise InputError(f"directions must be a non-empty list, got {directions!r}",
+                             where="directions", fix='write directions = ["x", "y", "hoop"]')
+        self.directions = tuple(directions)
+        self.vectors = tuple(unit_direction(d) for d in self.directions)
+
+    def energy(self, kin, ctx):
+        K = ctx.P["K"]
+        psi = 0
+        for a in self.vectors:
+            e = kin.fibre_strain(CF(a))
+            psi = psi + IfPos(e, e, 0) ** 2
+        return 0.5 * K * psi
+
+    def __repr__(self):
+        return f"Fibrils(directions={list(self.directions)!r})"

@@ -1,0 +1,102 @@
+"""``strain_permeability``: compaction effect on the permeability (paper Eq. 3, after Li et al.).
+
+Equation
+
+    k = k0 exp(M (e - e0)/(1 + e0)) = k0 exp(M (J - 1))            (finite strain)
+    k = k0 exp(M tr eps)                                           (small strain)
+
+since the void ratio is e = (1 + e0) J - 1 for incompressible constituents, i.e.
+(e - e0)/(1 + e0) = J - 1 exactly: the paper's formula needs no e0.  M is the compaction
+coefficient (null 0: constant permeability k0); the initial void ratio ``e0`` (default 4.0, i.e.
+80 % fluid) is an input used for the physical-range check below.  Check: M = 38 and 7 %
+compression give k/k0 = exp(-2.66) = 0.070, the paper's 2.0e-15 from 29.43e-15 m^4/(N s).
+
+Note: this is the paper's law, not FEBio's ``perm-exp-iso`` (k0 exp(M (J - 1)/(J - phi0))).
+
+Kinematics: use ``kinematics = "finite"`` with the paper's values (M = 38; the paper ran ABAQUS
+with NLGEOM).  In small strain nothing keeps tr eps above -1: at a drained surface the
+compaction lowers k, which steepens the pressure gradient, which compacts further, and tr eps
+reaches -10 or less on fine meshes (k/k0 ~ 1e-160, a singular matrix).  In finite strain the
+neo-Hookean -mu ln J term keeps J > 0.  To make the small-strain failure loud rather than silent,
+after every accepted step this effect checks that the current void ratio
+e = e0 + (1 + e0) vol stays positive at every quadrature point (vol = J - 1 or tr eps), i.e. that
+the pores have not closed (vol > -e0/(1 + e0) = -0.8 for e0 = 4), and raises
+:class:`ngcart.errors.SolverError` otherwise, with the fix "use kinematics = 'finite'" in small
+strain.  The check lives in :meth:`StrainPermeability.residual` (an ``on_accept`` callback).
+
+Source: the seed paper, Eq. (3) and Table 1 (M = 38, e0 = 4.0); Lai & Mow 1980 (Biorheology
+17:111) exponential strain-dependent permeability; Li et al. 1999 (Clin Biomech 14:673).
+"""
+from __future__ import annotations
+
+import numpy as np
+from ngsolve import ET, VOL, IntegrationRule, exp
+
+from ..errors import SolverError
+from ..parameters import Param
+from .base import Effect, register
+
+
+@register
+class StrainPermeability(Effect):
+    """Compaction effect on permeability k = k0 exp(M (J - 1)) (tr eps in small strain) [paper Eq. 3].
+
+    M: compaction coefficient (null 0); e0: initial void ratio (input; the run stops if the void
+    ratio e = e0 + (1 + e0)(J - 1) reaches 0 anywhere).
+    """
+
+    name = "strain_permeability"
+    params = (
+        Param("M", 38.0, "dimensionless", (0.0, 200.0), null=0.0,
+              description="compaction coefficient of k = k0 exp(M (J - 1)) (paper Eq. 3)"),
+        Param("e0", 4.0, "dimensionless", (1e-3, 1e3), fixed=True,
+              description="initial void ratio (fluid volume / solid volume), 4.0 = 80 % fluid"),
+    )
+    linear = False
+
+    def permeability(self, k, kin, ctx):
+        return k * exp(ctx.P["M"] * kin.vol)
+
+    def residual(self, fc):
+        fc.on_accept(lambda: check_void_ratio(fc))
+        return None
+
+
+def _points(mesh, order):
+    cached = getattr(mesh, "_ngcart_points", None)
+    if cached is None or cached[0] != order:
+        rules = {ET.TRIG: IntegrationRule(ET.TRIG, order), ET.QUAD: IntegrationRule(ET.QUAD, order)}
+        cached = (order, mesh.MapToAllElements(rules, VOL))
+        try:
+            mesh._ngcart_points = cached
+        except AttributeError:       # pybind objects may refuse new attributes
+            pass
+    return cached[1]
+
+
+def min_volumetric_strain(fc, u) -> float:
+    """Smallest vol (J - 1 or tr eps) of the displacement GridFunction ``u`` at quadrature points."""
+    from ..kinematics import kinematics
+    kin = kinematics(u, axisymmetric=fc.axisymmetric, finite=fc.model.finite)
+    return float(np.min(kin.vol(_points(fc.mesh, 2 * fc.order + 2))))
+
+
+def check_void_ratio(fc):
+    """Raise SolverError if the void ratio of the accepted state is <= 0 at a quadrature point.
+
+    Uses the device's accepted displacement ``fc.state``; a device that does not provide it is
+    checked one step late (on u_{n-1}: a closing pore does not reopen, so the run still stops).
+    """
+    e0 = fc.model.P["e0"].Get()
+    u_now = fc.state if getattr(fc, "state", None) is not None else fc.u_hist[0]
+    vmin = min_volumetric_strain(fc, u_now)
+    limit = -e0 / (1 + e0)
+    if vmin <= limit:
+        small = not fc.model.finite
+        what = "tr eps" if small else "J - 1"
+        fix = ("use kinematics = \"finite\" in [model] (small strain lets the drained surface compact "
+               "without bound when M is large)" if small else
+               "check M and k0 (very large M), or refine the mesh at the drained surfaces")
+        raise SolverError(
+            f"strain_permeability: the pores closed ({what} = {vmin:.3g} <= -e0/(1+e0) = {limit:.3g}, "
+            f"void ratio <= 0; k/k0 = {np.exp(fc.model.P['M'].Get() * vmin):.2g}); fix: {fix}")

@@ -1,0 +1,424 @@
+"""Least-squares identification of model parameters over all runs of an experiment at once.
+
+    result = fit(experiment, model)          # model: ModelSpec or Biphasic; free from [fit] free
+    print(result.report())                   # values +- stderr, correlations, chi2, AIC/BIC
+    result.write(out_dir)                    # fit.json, fitted_model.toml, fit_<run>.png
+
+Objective: chi^2 = sum_runs sum_i ((prediction_i - measured_i) / sigma)^2 with sigma the noise of
+the observable (force under displacement control, displacement under force control), minimised
+by ``scipy.optimize.least_squares`` (trust-region reflective, bounds from the parameters'
+physical ranges) in the parameter space of :class:`ngcart.sensitivity.Space` (log for E, k0),
+with the finite-difference Jacobian of :func:`ngcart.sensitivity.fd_jacobian` on frozen grids.
+A parameter set where the solver fails returns non-finite residuals: the optimiser then steps
+back (shrinks its trust region) and the event is logged in ``FitResult.log``.
+
+Standard errors: covariance (J^T J)^-1 of the sigma-weighted Jacobian in theta, times
+max(1, reduced chi^2) (so a visible misfit widens them, lmfit's scale_covar), mapped to values
+by the delta method; parameters at a bound get no standard error.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .errors import InputError, NgcartError, SolverError
+from .model import Biphasic, catalog
+from .modelfile import ModelSpec
+from .sensitivity import ForwardBank, Space, fd_jacobian
+from .setups import MeshOptions
+from .stats import collinearity_index, estimate_noise, information_criteria
+
+#: collinearity-index thresholds of the identifiability verdict (Brun et al. 2001)
+GAMMA_GOOD, GAMMA_POOR = 5.0, 15.0
+
+
+def _structure(model):
+    """(kinematics, effects, values, free) of a ModelSpec or a Biphasic."""
+    if isinstance(model, ModelSpec):
+        return model.kinematics, tuple(model.effects), dict(model.parameters), model.free
+    if isinstance(model, Biphasic):
+        return model.kinematics, model.effect_names, model.values, None
+    raise TypeError(f"model must be a ModelSpec or a Biphasic, not {type(model).__name__}")
+
+
+def default_free(params: dict) -> tuple[str, ...]:
+    """Every parameter that is not fixed (e.g. nu is fixed)."""
+    return tuple(n for n, p in params.items() if not p.fixed)
+
+
+def check_data(experiment):
+    """Every run must carry measured data: a fit compares predictions with it."""
+    missing = [r.name for r in experiment.runs if r.data is None]
+    if missing:
+        raise InputError(f"run {missing[0]!r} has no measured data (only a program), so there is "
+                         "nothing to fit", file=str(experiment.path) if experiment.path else None,
+                         where="[[runs]]", fix="give the run data = \"file.csv\" or remove it")
+    for r in experiment.runs:
+        if r.data.time.size < 3:
+            raise InputError(f"run {r.name!r} has only {r.data.time.size} samples", fix="give more rows")
+
+
+def noise_level(experiment, measured, given=None) -> tuple[float, str]:
+    """(sigma of the observable, how it was obtained)."""
+    if given is not None:
+        return float(given), "given by the caller"
+    if experiment.test.control == "displacement" and experiment.noise is not None:
+        return float(experiment.noise), "from the experiment file (noise = ...)"
+    curves = [(r.data.time, y) for r, y in zip(experiment.runs, measured)]
+    sigma, how = estimate_noise(curves)
+    if experiment.test.control == "force" and experiment.noise is not None:
+        how += "; the file's noise is a force noise, but under force control the displacement is fitted"
+    if not sigma > 0:
+        raise InputError("the noise estimated from the data is zero (the curves are perfectly smooth)",
+                         file=str(experiment.path) if experiment.path else None, where="noise",
+                         fix='give the force noise in the experiment file, e.g. noise = "0.005 N"')
+    return sigma, how
+
+
+@dataclass(eq=False)
+class FitResult:
+    """A fitted model with everything needed to judge it.  Arrays are per run (``runs`` order)."""
+
+    experiment: object
+    kinematics: str
+    effects: tuple
+    values: dict                 # all parameter values (internal units) at the optimum
+    free: tuple
+    stderr: dict                 # name -> stderr (None at a bound)
+    at_bound: dict
+    start: dict
+    correlation: np.ndarray      # free parameters, order of ``free``
+    noise: float
+    noise_source: str
+    observable: str
+    unit: str
+    times: list
+    measured: list
+    prediction: list
+    jacobian: np.ndarray         # sigma-weighted d prediction / d theta, runs stacked (n, len(free))
+    space: Space
+    chi2: float
+    n_points: int
+    aic: float
+    bic: float
+    identifiability: dict
+    stderr_scale: float
+    success: bool
+    message: str
+    nfev: int
+    njev: int
+    wall_time: float
+    log: list = field(default_factory=list)
+    bank: ForwardBank | None = None
+
+    # -- derived -----------------------------------------------------------------------------
+    @property
+    def runs(self) -> list[str]:
+        return [r.name for r in self.experiment.runs]
+
+    @property
+    def residual(self) -> list:
+        """measured - predicted per run (observable units)."""
+        return [m - p for m, p in zip(self.measured, self.prediction)]
+
+    @property
+    def weighted_residual(self) -> np.ndarray:
+        """(measured - predicted) / sigma, runs stacked."""
+        return np.concatenate(self.residual) / self.noise
+
+    @property
+    def rms(self) -> float:
+        return math.sqrt(self.chi2 / self.n_points) * self.noise
+
+    @property
+    def rms_over_noise(self) -> float:
+        return math.sqrt(self.chi2 / self.n_points)
+
+    @property
+    def params(self) -> dict:
+        return catalog(self.effects)
+
+    def spec(self, free=None) -> ModelSpec:
+        return ModelSpec(self.kinematics, tuple(self.effects), dict(self.values),
+                         tuple(free or self.free))
+
+    # -- output ------------------------------------------------------------------------------
+    def parameters_dict(self) -> dict:
+        cat = self.params
+        return {n: {"value": self.values[n], "stderr": self.stderr.get(n), "unit": cat[n].unit,
+                    "at_bound": self.at_bound.get(n, False), "free": n in self.free,
+                    "start": self.start.get(n)} for n in self.values}
+
+    def to_dict(self) -> dict:
+        return {
+            "experiment": {"name": self.experiment.name, "file": self.experiment.path,
+                           "kind": self.experiment.test.kind, "control": self.experiment.test.control},
+            "model": {"kinematics": self.kinematics, "effects": list(self.effects)},
+            "free": list(self.free),
+            "parameters": self.parameters_dict(),
+            "correlation": {"order": list(self.free), "matrix": self.correlation},
+            "identifiability": self.identifiability,
+            "noise": {"sigma": self.noise, "unit": self.unit, "observable": self.observable,
+                      "source": self.noise_source},
+            "rms": self.rms, "rms_over_noise": self.rms_over_noise, "chi2": self.chi2,
+            "aic": self.aic, "bic": self.bic, "n_points": self.n_points,
+            "criteria": "Gaussian likelihood with the noise sigma known: AIC = chi2 + 2 p, "
+                        "BIC = chi2 + p ln n (p = free parameters)",
+            "stderr_scale": self.stderr_scale,
+            "runs": [{"name": name, "n_points": int(len(t)),
+                      "rms_over_noise": float(np.sqrt(np.mean(((m - p) / self.noise) ** 2)))}
+                     for name, t, m, p in zip(self.runs, self.times, self.measured, self.prediction)],
+            "optimizer": {"method": "scipy.optimize.least_squares (trf)", "success": self.success,
+                          "message": self.message, "nfev": self.nfev, "njev": self.njev,
+                          "sensitivities": "finite differences on frozen time grids "
+                                           "(Newton tol 1e-10, relative step 1e-6)",
+                          "wall_time_s": self.wall_time},
+            "log": list(self.log),
+        }
+
+    def report(self) -> str:
+        """lmfit-style text report."""
+        cat = self.params
+        lines = [f"[[Fit]] {self.experiment.name}: {self.kinematics} strain, effects "
+                 f"{list(self.effects) or 'none'}",
+                 f"    runs = {len(self.runs)}, data points = {self.n_points}, free = {len(self.free)}, "
+                 f"function evals = {self.nfev}, {'converged' if self.success else 'NOT converged'}",
+                 f"    noise sigma = {self.noise:.4g} {self.unit} ({self.noise_source})",
+                 f"    rms = {self.rms:.4g} {self.unit},  rms/noise = {self.rms_over_noise:.3f}",
+                 f"    chi2 = {self.chi2:.1f},  AIC = {self.aic:.1f},  BIC = {self.bic:.1f}",
+                 "[[Parameters]]"]
+        for n, v in self.values.items():
+            unit = cat[n].unit
+            if n in self.free:
+                se = self.stderr.get(n)
+                tail = (f" +/- {se:.3g} ({100 * se / abs(v):.1f} %)" if se is not None and v
+                        else " +/- " + (f"{se:.3g}" if se is not None else "n/a"))
+                tail += "  (at bound)" if self.at_bound.get(n) else ""
+                lines.append(f"    {n:>10} = {v:.5g}{tail} {unit}   (start {self.start[n]:.4g})")
+            else:
+                lines.append(f"    {n:>10} = {v:.5g} {unit}   (fixed)")
+        if len(self.free) > 1:
+            lines.append("[[Correlations]] (|c| > 0.1)")
+            pairs = [(abs(self.correlation[i, j]), self.free[i], self.free[j], self.correlation[i, j])
+                     for i in range(len(self.free)) for j in range(i + 1, len(self.free))]
+            for a, x, y, c in sorted(pairs, reverse=True):
+                if a > 0.1 and np.isfinite(c):
+                    lines.append(f"    C({x}, {y}) = {c:+.3f}")
+        lines.append(f"[[Identifiability]] {self.identifiability['verdict']}")
+        if self.log:
+            lines.append("[[Log]]")
+            lines += [f"    {m}" for m in self.log]
+        return "\n".join(lines)
+
+    __str__ = report
+
+    def write(self, out, *, figures: bool = True) -> list:
+        """fit.json, fitted_model.toml and fit_<run>.png in ``out``; returns the written names."""
+        from pathlib import Path
+
+        from .modelfile import write_model
+        from .results import write_json
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / "fit.json", self.to_dict())
+        write_model(self.spec(), out / "fitted_model.toml", catalog)
+        names = ["fit.json", "fitted_model.toml"]
+        if figures:
+            from .figures import plot_fit
+            names += [p.name for p in plot_fit(self, out)]
+        return names
+
+    def refit(self, add=None, *, free=None, start: dict | None = None, **kw) -> "FitResult":
+        """Fit again with the effect ``add`` switched on (its non-fixed parameters freed, started
+        at ``start`` or the effect's default), reusing the forward models and the noise."""
+        effects = tuple(self.effects) + ((add,) if add else ())
+        cat = catalog(effects)
+        values = dict(self.values)
+        new = [n for n in cat if n not in values]
+        for n in new:
+            values[n] = (start or {}).get(n, cat[n].default)
+        free = tuple(free) if free is not None else tuple(self.free) + tuple(
+            n for n in new if not cat[n].fixed)
+        spec = ModelSpec(self.kinematics, effects, values, free)
+        return fit(self.experiment, spec, free, noise=self.noise, noise_source=self.noise_source,
+                   bank=self.bank, **kw)
+
+
+def _verdict(free, J, corr, stderr, values, at_bound) -> dict:
+    """Collinearity index and a plain-words identifiability verdict."""
+    inner = [i for i, n in enumerate(free) if not at_bound.get(n)]
+    names = [free[i] for i in inner]
+    gamma, vec = collinearity_index(J[:, inner]) if inner else (1.0, np.zeros(0))
+    out = {"collinearity_index": gamma if math.isfinite(gamma) else None,
+           "thresholds": {"good": GAMMA_GOOD, "poor": GAMMA_POOR},
+           "relative_stderr": {n: (stderr[n] / abs(values[n]) if stderr.get(n) is not None
+                                   and values[n] else None) for n in names}}
+    pairs = [(abs(corr[i, j]), free[i], free[j]) for i in inner for j in inner if i < j
+             and np.isfinite(corr[i, j])]
+    worst = max(pairs) if pairs else None
+    if worst:
+        out["largest_correlation"] = {"pair": [worst[1], worst[2]], "value": float(worst[0])}
+    combo = " ".join(f"{c:+.2f} {n}" for c, n in sorted(zip(vec, names), key=lambda z: -abs(z[0]))
+                     if abs(c) > 0.2)
+    if not names:
+        text = "no free parameter is inside its bounds: nothing to identify"
+    elif len(names) == 1:
+        text = f"one free parameter ({names[0]}): identifiable, limited only by its standard error"
+    elif gamma < GAMMA_GOOD:
+        text = (f"identifiable: the sensitivities of {', '.join(names)} are far from collinear "
+                f"(collinearity index {gamma:.2f} < {GAMMA_GOOD:g}")
+        text += f"; largest correlation {worst[1]}-{worst[2]} {worst[0]:.2f})" if worst else ")"
+    elif gamma < GAMMA_POOR:
+        text = (f"identifiable but correlated: collinearity index {gamma:.1f} (between {GAMMA_GOOD:g} "
+                f"and {GAMMA_POOR:g}); the least determined combination is {combo}")
+    else:
+        text = (f"poorly identifiable: the data hardly constrain the combination {combo} "
+                f"(collinearity index {gamma:.1f} >= {GAMMA_POOR:g}); fix one of these parameters "
+                "or add a run that separates them (e.g. another ramp speed or test kind)")
+    loose = [n for n in names if out["relative_stderr"].get(n) is not None
+             and out["relative_stderr"][n] > 0.5]
+    if loose:
+        text += "; poorly determined (stderr > 50 %): " + ", ".join(loose)
+    out["verdict"] = text
+    return out
+
+
+def fit(experiment, model, free=None, *, noise: float | None = None, noise_source: str | None = None,
+        options: MeshOptions | None = None, bank: ForwardBank | None = None,
+        rtol: float = 1e-4, newton_tol: float = 1e-10, max_nfev: int = 40,
+        ftol: float = 1e-6, xtol: float = 1e-6, log=None) -> FitResult:
+    """Fit ``model`` (ModelSpec or Biphasic: its values are the start) to every run of ``experiment``.
+
+    free: names to fit (default: the spec's [fit] free, else every non-fixed parameter).
+    noise: sigma of the observable (default: experiment file, else estimated; see noise_level).
+    bank: forward models to reuse (default: a new ForwardBank with ``options``).
+    log: callable(str) for progress messages (they are also kept in ``FitResult.log``).
+    """
+    t0 = time.perf_counter()
+    check_data(experiment)
+    kin, effects, values, spec_free = _structure(model)
+    params = catalog(effects)
+    values = {n: values.get(n, p.default) for n, p in params.items()}
+    free = tuple(free or spec_free or default_free(params))
+    for n in free:
+        if n not in params:
+            raise InputError(f"unknown free parameter {n!r}", where="[fit] free",
+                             fix="choose from " + ", ".join(params))
+    if bank is None:
+        bank = ForwardBank(experiment, options or MeshOptions(), rtol=rtol, newton_tol=newton_tol)
+    fm = bank.get(kin, effects)
+    measured = fm.measured()
+    if noise is None:
+        sigma, how = noise_level(experiment, measured)
+    else:
+        sigma, how = float(noise), noise_source or "given by the caller"
+    y = np.concatenate(measured)
+    n = y.size
+    messages = []
+
+    def note(msg):
+        messages.append(msg)
+        if log:
+            log(msg)
+
+    space = Space(free, params, values)
+    fixed = {k: v for k, v in values.items() if k not in free}
+    cache = {"theta": None, "pred": None, "jac": {}, "last_jac": None}
+    counts = {"nfev": 0, "njev": 0, "failures": 0}
+
+    def full(theta):
+        return dict(fixed, **space.values(theta))
+
+    def residuals(theta):
+        counts["nfev"] += 1
+        try:
+            pred = fm.predict(full(theta), adapt=True)
+        except (SolverError, InputError) as e:
+            counts["failures"] += 1
+            cache["theta"] = None
+            note(f"solver failed at {_fmt(space.values(theta))}: {e} -> stepping back "
+                 "(non-finite residual, the optimiser shrinks its step)")
+            return np.full(n, np.nan)
+        cache["theta"], cache["pred"] = theta.copy(), pred
+        return (np.concatenate(pred) - y) / sigma
+
+    def jacobian(theta, *_):
+        counts["njev"] += 1
+        key = theta.tobytes()
+        if key in cache["jac"]:
+            return cache["jac"][key]
+        base = cache["pred"] if cache["theta"] is not None and np.array_equal(cache["theta"], theta) \
+            else None
+        try:
+            _, jac = fd_jacobian(fm, full(theta), space, base=base, log=note)
+        except SolverError as e:
+            if cache["last_jac"] is None:
+                raise
+            note(f"{e}; reusing the previous Jacobian")
+            return cache["last_jac"]
+        J = np.vstack(jac) / sigma
+        cache["jac"] = {key: J}
+        cache["last_jac"] = J
+        return J
+
+    theta0 = space.theta(values)
+    lo, hi = space.bounds()
+    theta0 = np.clip(theta0, lo, hi)
+    r0 = residuals(theta0)
+    if not np.all(np.isfinite(r0)):
+        raise SolverError("the solver fails at the starting parameters "
+                          f"({_fmt(space.values(theta0))}); give start values closer to the data")
+    note(f"start: {_fmt(space.values(theta0))}, rms/noise = {math.sqrt(np.mean(r0 ** 2)):.3f}")
+    with np.errstate(all="ignore"):
+        sol = least_squares(residuals, theta0, jac=jacobian, bounds=(lo, hi), method="trf",
+                            x_scale=1.0, ftol=ftol, xtol=xtol, gtol=1e-10, max_nfev=max_nfev)
+    theta = sol.x
+    # refresh the prediction and the grids at the optimum (the last evaluation may be a rejected trial)
+    r = residuals(theta)
+    if not np.all(np.isfinite(r)):
+        raise SolverError(f"the solver fails at the fitted parameters {_fmt(space.values(theta))}")
+    J = jacobian(theta)
+    pred = cache["pred"]
+    final = full(theta)
+    chi2 = float(r @ r)
+    at_bound = {}
+    tol = 1e-6
+    for j, name in enumerate(free):
+        at_bound[name] = bool(sol.active_mask[j] != 0 or theta[j] - lo[j] < tol * max(1, abs(lo[j]))
+                              or hi[j] - theta[j] < tol * max(1, abs(hi[j])))
+    inner = [j for j, name in enumerate(free) if not at_bound[name]]
+    crit = information_criteria(chi2, n, len(free))
+    scale = max(1.0, crit["reduced_chi2"])
+    cov = np.full((len(free), len(free)), np.nan)
+    if inner:
+        Ji = J[:, inner]
+        cov[np.ix_(inner, inner)] = np.linalg.pinv(Ji.T @ Ji) * scale
+    sd_theta = np.sqrt(np.clip(np.diag(cov), 0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd_theta, sd_theta)
+    dv = space.dvalue_dtheta(final)
+    stderr = {name: (float(sd_theta[j] * dv[j]) if j in inner else None) for j, name in enumerate(free)}
+    ident = _verdict(free, J, corr, stderr, final, at_bound)
+    note(f"end: {_fmt(space.values(theta))}, rms/noise = {math.sqrt(chi2 / n):.3f} "
+         f"({counts['nfev']} evaluations, {counts['failures']} solver failures)")
+    return FitResult(
+        experiment=experiment, kinematics=kin, effects=tuple(effects), values=final, free=free,
+        stderr=stderr, at_bound=at_bound, start={k: values[k] for k in free}, correlation=corr,
+        noise=sigma, noise_source=how, observable=fm.observable,
+        unit=experiment.specimen.force_unit if fm.observable == "force" else "mm",
+        times=[fm.sample_times(i) for i in range(len(experiment.runs))], measured=measured,
+        prediction=pred, jacobian=J, space=space, chi2=chi2, n_points=n, aic=crit["aic"],
+        bic=crit["bic"], identifiability=ident, stderr_scale=math.sqrt(scale),
+        success=bool(sol.success), message=str(sol.message), nfev=counts["nfev"],
+        njev=counts["njev"], wall_time=time.perf_counter() - t0, log=messages, bank=bank)
+
+
+def _fmt(values: dict) -> str:
+    return ", ".join(f"{k}={v:.5g}" for k, v in values.items())
+
+
+__all__ = ["FitResult", "fit", "noise_level", "default_free", "NgcartError"]

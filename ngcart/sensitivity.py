@@ -1,0 +1,142 @@
+"""Forward models per model structure, the fit's parameter space, and finite-difference sensitivities.
+
+Sensitivities are **finite differences on a frozen time grid** (not tangent-linear): the base run
+adapts its time steps, every perturbed run replays exactly those steps, and Newton converges to
+``newton_tol`` = 1e-10 (relative increment), so the difference quotient has truncation error
+O(step) and no step-control noise.  With the default relative step 1e-6 the derivative noise is
+~1e-4 of the signal for nonlinear problems (Newton residue 1e-10 / 1e-6) and round-off level
+for linear ones; ``tests/test_sensitivity.py`` checks forward against central differences over a
+step study and against the closed-form derivative of the confined-compression solution.
+
+Parameter space theta (what scipy sees):  theta = ln(value) for ``Param.log`` parameters (they
+span decades: E, k0), else theta = value / scale with a fixed scale (|start value|, else
+|Param.default|, else 1).  The step in theta is ``rel_step`` in both cases, i.e. a relative
+step of the value, or of its typical size when the value sits at its null 0.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import SolverError
+from .forward import ForwardModel
+from .model import Biphasic
+from .setups import MeshOptions
+
+
+class ForwardBank:
+    """One :class:`ForwardModel` per model structure (kinematics, effects), built once and reused.
+
+    Forms are built once per structure; fits and sensitivities only change parameter values.
+    """
+
+    def __init__(self, experiment, options: MeshOptions = MeshOptions(), *, rtol: float = 1e-4,
+                 newton_tol: float = 1e-10, jit: bool = False):
+        self.experiment, self.options = experiment, options
+        self.rtol, self.newton_tol, self.jit = rtol, newton_tol, jit
+        self._models: dict = {}
+
+    def get(self, kinematics: str, effects=()) -> ForwardModel:
+        key = (kinematics, tuple(effects))
+        if key not in self._models:
+            model = Biphasic(kinematics, tuple(effects))
+            self._models[key] = ForwardModel(self.experiment, model, self.options, rtol=self.rtol,
+                                             newton_tol=self.newton_tol, jit=self.jit)
+        return self._models[key]
+
+    def __len__(self):
+        return len(self._models)
+
+    @property
+    def evaluations(self) -> int:
+        return sum(fm.evaluations for fm in self._models.values())
+
+
+class Space:
+    """The map between named parameter values and the optimiser's vector theta (see module doc)."""
+
+    def __init__(self, names, params: dict, start: dict):
+        self.names = tuple(names)
+        self.params = {n: params[n] for n in self.names}
+        self.log = tuple(n for n in self.names if params[n].log)
+        self.scale = {}
+        for n in self.names:
+            p = params[n]
+            s = abs(start[n]) or abs(p.default) or 1.0
+            self.scale[n] = 1.0 if p.log else s
+
+    def theta(self, values: dict) -> np.ndarray:
+        return np.array([math.log(values[n]) if n in self.log else values[n] / self.scale[n]
+                         for n in self.names])
+
+    def values(self, theta) -> dict:
+        out = {}
+        for n, t in zip(self.names, theta):
+            lo, hi = self.params[n].bounds
+            v = math.exp(t) if n in self.log else t * self.scale[n]
+            out[n] = min(max(v, lo), hi)          # round-off at a bound
+        return out
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = [], []
+        for n in self.names:
+            a, b = self.params[n].bounds
+            if n in self.log:
+                lo.append(math.log(a) if a > 0 else -np.inf)
+                hi.append(math.log(b) if b < np.inf else np.inf)
+            else:
+                lo.append(a / self.scale[n])
+                hi.append(b / self.scale[n])
+        return np.array(lo), np.array(hi)
+
+    def dvalue_dtheta(self, values: dict) -> np.ndarray:
+        """d value / d theta per parameter (value for log parameters, scale otherwise)."""
+        return np.array([values[n] if n in self.log else self.scale[n] for n in self.names])
+
+
+def fd_jacobian(fm: ForwardModel, values: dict, space: Space, *, base=None, rel_step: float = 1e-6,
+                central: bool = False, log=None):
+    """(base prediction, per-run d prediction / d theta) on the frozen grids of ``fm``.
+
+    ``base``: the prediction at ``values`` from an adaptive run whose grids ``fm`` still holds
+    (saves one run); otherwise the grids are adapted here.  A step that would leave a parameter's
+    bounds is taken backwards; a perturbed run the solver cannot do is retried backwards.
+    """
+    values = dict(fm.model.values, **values)
+    if base is None:
+        base = fm.predict(values, adapt=True)
+    jac = [np.zeros((len(b), len(space.names))) for b in base]
+    theta0 = space.theta(values)
+    lo, hi = space.bounds()
+    for j, name in enumerate(space.names):
+        h = rel_step
+        signs = (1, -1) if theta0[j] + h <= hi[j] else (-1,)
+
+        def at(s):
+            th = theta0.copy()
+            th[j] += s
+            return fm.predict(dict(values, **space.values(th)), adapt=False)
+
+        cols = None
+        for sign in signs:
+            try:
+                if central and theta0[j] - h >= lo[j] and theta0[j] + h <= hi[j]:
+                    plus, minus = at(h), at(-h)
+                    cols = [(p - m) / (2 * h) for p, m in zip(plus, minus)]
+                else:
+                    pert = at(sign * h)
+                    cols = [(p - b) / (sign * h) for p, b in zip(pert, base)]
+                break
+            except SolverError as e:
+                if log:
+                    log(f"sensitivity of {name}: perturbed run failed ({e}); trying the other side")
+        if cols is None:
+            fm.model.set(**values)
+            raise SolverError(f"cannot compute the sensitivity to {name} at {values[name]:.6g}: "
+                              "the solver fails on both sides of the value")
+        for i, c in enumerate(cols):
+            jac[i][:, j] = c
+    fm.model.set(**values)
+    return base, jac
+

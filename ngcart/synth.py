@@ -1,0 +1,97 @@
+"""Synthetic measurements: a true model (with effects), noise sigma and a seed -> CSV + experiment file.
+
+    exp = synthesize(experiment, truth, noise=0.005, seed=1)   # runs of ``experiment`` (programs)
+    path = write_synthetic(exp, "data/")                       # experiment.toml + one CSV per run
+
+Each run is sampled on the segments of its load program: ``per_segment`` uniform samples on every
+ramp, and on every hold ``per_segment`` samples spaced geometrically (dense right after the ramp,
+where the response changes fastest; test machines often log this way), always including the
+program's breakpoints (so the drive read back from the CSV reproduces the program exactly).
+Gaussian white noise of std ``noise`` is added to the observable (the force under displacement
+control, the displacement under force control); the drive column is exact.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from .experiment import Experiment, Measured, Run, write_experiment
+from .fitting import _structure
+from .model import Biphasic
+from .setups import MeshOptions
+
+
+def sample_times(history, per_segment: int = 40) -> np.ndarray:
+    """Sample times of a run: uniform on ramps, geometric on holds, breakpoints included."""
+    t, v = history.times, history.values
+    total = history.t_end
+    out = [0.0]
+    step = None
+    for a, b, va, vb in zip(t[:-1], t[1:], v[:-1], v[1:]):
+        span = b - a
+        if span < 1e-4 * total:                 # a step: just its end
+            out.append(b)
+            continue
+        if va != vb:                            # ramp
+            pts = np.linspace(a, b, per_segment + 1)[1:]
+            step = span / per_segment
+        else:                                   # hold: geometric from a fine first spacing
+            h0 = min(step or span / per_segment, span / per_segment) / 4
+            pts = a + np.geomspace(h0, span, per_segment)
+            pts[-1] = b
+        out.extend(pts.tolist())
+    out = np.unique(np.array(out))
+    return out
+
+
+def _drive_and_zero(history, times, control):
+    drive = history(times)
+    zero = np.zeros_like(times)
+    return (drive, zero) if control == "displacement" else (zero, drive)
+
+
+def synthesize(experiment, truth, *, noise: float, seed: int = 0, options: MeshOptions = MeshOptions(),
+               per_segment: int = 40, rtol: float = 1e-5, name: str | None = None,
+               times=None) -> Experiment:
+    """An Experiment like ``experiment`` whose runs carry synthetic data of ``truth``.
+
+    truth: ModelSpec or Biphasic; noise: sigma of the observable (N, N/mm or mm); times: optional
+    list of sample-time arrays per run (default :func:`sample_times`; runs with data keep theirs).
+    The returned experiment records ``noise`` (displacement control), so a fit uses the true sigma.
+    """
+    control = experiment.test.control
+    kin, effects, values, _ = _structure(truth)
+    model = Biphasic(kin, effects, **values)
+    runs = []
+    for i, run in enumerate(experiment.runs):
+        if times is not None:
+            ts = np.asarray(times[i], float)
+        elif run.data is not None:
+            ts = run.data.time
+        else:
+            ts = sample_times(run.history, per_segment)
+        disp, force = _drive_and_zero(run.history, ts, control)
+        runs.append(dataclasses.replace(run, data=Measured(ts, disp, force), source=None))
+    skeleton = dataclasses.replace(experiment, runs=tuple(runs))
+    from .forward import ForwardModel
+    fm = ForwardModel(skeleton, model, options, rtol=rtol)
+    pred = fm.predict()
+    rng = np.random.default_rng(seed)
+    out = []
+    for run, y in zip(runs, pred):
+        noisy = y + rng.normal(0.0, noise, y.size)
+        d = run.data
+        data = Measured(d.time, d.displacement, noisy) if control == "displacement" else \
+            Measured(d.time, noisy, d.force)
+        out.append(dataclasses.replace(run, data=data))
+    return dataclasses.replace(experiment, name=name or f"{experiment.name} (synthetic)", runs=tuple(out),
+                               noise=noise if control == "displacement" else None, path=None)
+
+
+def write_synthetic(experiment: Experiment, folder, filename: str = "experiment.toml") -> Path:
+    """Write the experiment file and one CSV per run into ``folder``; returns the TOML path."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    return write_experiment(experiment, folder / filename)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from .errors import InputError, NgcartError, SolverError
+from .errors import InputError, SolverError
 from .model import Biphasic, catalog
 from .modelfile import ModelSpec
 from .sensitivity import ForwardBank, Space, fd_jacobian
@@ -67,7 +67,7 @@ def noise_level(experiment, measured, given=None) -> tuple[float, str]:
     if given is not None:
         return float(given), "given by the caller"
     if experiment.test.control == "displacement" and experiment.noise is not None:
-        return float(experiment.noise), "from the experiment file (noise = ...)"
+        return float(experiment.noise), "from the experiment file's noise"
     curves = [(r.data.time, y) for r, y in zip(experiment.runs, measured)]
     sigma, how = estimate_noise(curves)
     if experiment.test.control == "force" and experiment.noise is not None:
@@ -113,6 +113,7 @@ class FitResult:
     njev: int
     wall_time: float
     log: list = field(default_factory=list)
+    grids: list = field(default_factory=list)   # the adaptive time grids of the runs at the optimum
     bank: ForwardBank | None = None
 
     # -- derived -----------------------------------------------------------------------------
@@ -414,11 +415,12 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         prediction=pred, jacobian=J, space=space, chi2=chi2, n_points=n, aic=crit["aic"],
         bic=crit["bic"], identifiability=ident, stderr_scale=math.sqrt(scale),
         success=bool(sol.success), message=str(sol.message), nfev=counts["nfev"],
-        njev=counts["njev"], wall_time=time.perf_counter() - t0, log=messages, bank=bank)
+        njev=counts["njev"], wall_time=time.perf_counter() - t0, log=messages,
+        grids=[None if g is None else g.copy() for g in fm.grids], bank=bank)
 
 
 def _fmt(values: dict) -> str:
     return ", ".join(f"{k}={v:.5g}" for k, v in values.items())
 
 
-__all__ = ["FitResult", "fit", "noise_level", "default_free", "NgcartError"]
+__all__ = ["FitResult", "fit", "noise_level", "default_free"]

@@ -19,6 +19,25 @@ from .setups import MeshOptions, build_problem
 from .solver.stepper import integrate
 
 
+def interpolate_segments(t, y, ts, breakpoints) -> np.ndarray:
+    """PCHIP of (t, y) at ``ts``, separately on every load segment between breakpoints (each a
+    time step), so the interpolant keeps the kink at a breakpoint: one PCHIP across a ramp's end
+    flattens the peak (zero slope at a local maximum), an error of ~0.5 % of the peak."""
+    out = np.empty(len(ts))
+    edges = np.asarray(breakpoints, float)
+    seg = np.clip(np.searchsorted(edges, ts, side="left") - 1, 0, max(len(edges) - 2, 0))
+    for k in np.unique(seg):
+        a, b = edges[k], edges[min(k + 1, len(edges) - 1)]
+        tol = 1e-12 * max(1.0, abs(b))
+        inside = (t >= a - tol) & (t <= b + tol)
+        sel = seg == k
+        if np.count_nonzero(inside) >= 2:
+            out[sel] = PchipInterpolator(t[inside], y[inside], extrapolate=True)(ts[sel])
+        else:
+            out[sel] = np.interp(ts[sel], t, y)
+    return out
+
+
 class ForwardModel:
     """``ForwardModel(experiment, model)``; ``predict(values)``, ``jacobian(values, names)``."""
 
@@ -72,7 +91,7 @@ class ForwardModel:
         ts = self.sample_times(i)
         if ts is traj.time or self.experiment.runs[i].data is None:
             return y.copy()
-        return PchipInterpolator(traj.time, y, extrapolate=True)(ts)
+        return interpolate_segments(traj.time, y, ts, self.experiment.runs[i].history.breakpoints)
 
     def predict(self, values: dict | None = None, *, adapt: bool = True) -> list:
         """Predicted observable per run at its sample times."""

@@ -56,15 +56,15 @@ class ForwardBank:
 class Space:
     """The map between named parameter values and the optimiser's vector theta (see module doc)."""
 
-    def __init__(self, names, params: dict, start: dict):
+    def __init__(self, names, params: dict, start: dict, *, linear: bool = False):
         self.names = tuple(names)
         self.params = {n: params[n] for n in self.names}
-        self.log = tuple(n for n in self.names if params[n].log)
+        self.log = () if linear else tuple(n for n in self.names if params[n].log)
         self.scale = {}
         for n in self.names:
             p = params[n]
             s = abs(start[n]) or abs(p.default) or 1.0
-            self.scale[n] = 1.0 if p.log else s
+            self.scale[n] = 1.0 if n in self.log else s
 
     def theta(self, values: dict) -> np.ndarray:
         return np.array([math.log(values[n]) if n in self.log else values[n] / self.scale[n]

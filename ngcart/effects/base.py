@@ -56,6 +56,13 @@ class Effect:
         """Extra strain-energy density (MPa) of the solid, or None."""
         return None
 
+    def step_energy(self, fc):
+        """Extra pseudo-energy density (MPa) that may use the step context ``fc`` (history fields,
+        ``fc.dt``, ``fc.kin_prev``), or None.  Its variation is added to the residual, like
+        :meth:`energy`'s; prefer it to :meth:`residual` for stresses that derive from a potential
+        within a step (its tangent is the exact second derivative, and much cheaper to assemble)."""
+        return None
+
     def residual(self, fc):
         """Extra residual integrand (per unit reference volume, with test functions ``fc.v`` /
         ``fc.q``), or None: for terms that are not an energy, e.g. viscoelastic stresses with

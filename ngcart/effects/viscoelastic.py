@@ -24,13 +24,15 @@ Branches: two, (g1, tau1) and (g2, tau2); both g null 0 (g2 defaults to 0, so on
 when the effect is added).  tau has no null (a branch is off when its g is 0).  Fibril and other
 effect stresses are elastic (not relaxed).
 
-Implementation: the internal variables are stored one step behind, in L2 fields of order 2k
-(``FormContext.history_field``), so the update needs only the displacement history the device
-keeps: while solving step n the form evaluates h^{n-1} from the stored h^{n-2} and
-(u_{n-1}, u_{n-2}), then h^n from h^{n-1} and the trial u; after the step is accepted, h^{n-1}
-is projected into the store.  The projection is exact for small strain on straight-sided
-elements in plane strain (S_e is a polynomial of degree k there) and an O(h^{2k+1}) approximation
-otherwise (axisymmetric hoop terms, finite strain).
+Implementation: one L2 field of order 2k per branch (``FormContext.history_field``) stores
+h_i^{n-1}; after an accepted step it is overwritten with the projection of h_i^n computed from
+the accepted u_n (``FormContext.state``) and u_{n-1}.  The projection is exact for small strain on
+straight-sided plane-strain elements (S_e is a polynomial of degree k there) and an
+O(h^{2k+1}) approximation otherwise (axisymmetric hoop terms, finite strain).  The residual is
+the variation of the pseudo-energy (hook ``step_energy``)
+    Psi(u) = (sum_i B_i) psi_e(u) + (sum_i A_i h_i^{n-1} - (sum_i B_i) S_e^{n-1}) : E(u),
+    A_i = exp(-dt/tau_i), B_i = g_i (1 - A_i) tau_i/dt,
+whose derivative is exactly sum_i h_i^n : delta E (cheaper to linearise than the stress itself).
 
 Check (tests/test_effects_viscoelastic.py): a drained test (permeability 1e4 times the base) in
 confined and unconfined compression against the closed-form relaxation of the solid alone,
@@ -42,7 +44,8 @@ import math
 
 from ngsolve import CF, GridFunction, IfPos, Id, InnerProduct, Inv, Parameter, Trace, exp, log
 
-from ..kinematics import displacement_gradient
+from ..errors import InputError
+from ..kinematics import kinematics
 from ..parameters import Param
 from .base import Effect, register
 
@@ -59,6 +62,17 @@ def elastic_stress(model, kin, ctx):
         return mu * (Id(3) - Ci) + lam * log(kin.J) * Ci
     eps = kin.eps
     return 2 * mu * eps + lam * Trace(eps) * Id(3)
+
+
+def elastic_energy(model, kin, ctx):
+    """The base solid's strain energy (ngcart.model.Biphasic.solid_energy without the effects)."""
+    E, nu = model.modulus(ctx), model.P["nu"]
+    mu, lam = E / (2 * (1 + nu)), E * nu / ((1 + nu) * (1 - 2 * nu))
+    if kin.finite:
+        J = kin.J
+        return mu / 2 * (Trace(kin.C) - 3) - mu * log(J) + lam / 2 * log(J) ** 2
+    eps = kin.eps
+    return mu * InnerProduct(eps, eps) + lam / 2 * Trace(eps) ** 2
 
 
 def _factor(x):
@@ -86,42 +100,43 @@ class Viscoelastic(Effect):
     )
     linear = True
 
-    def residual(self, fc):
-        model, ctx, axi = fc.model, fc.ctx, fc.axisymmetric
-        P = model.P
-        kin, k1, k2 = fc.kin, fc.kin_hist[0], fc.kin_hist[1]
-        Se, Se1, Se2 = (elastic_stress(model, k, ctx) for k in (kin, k1, k2))
-        H = displacement_gradient(fc.v, axi)
-        if kin.finite:
-            dE = 0.5 * (kin.F.trans * H + H.trans * kin.F)
-        else:
-            dE = 0.5 * (H + H.trans)
-        total = 0
+    def step_energy(self, fc):
+        state = getattr(fc, "state", None)
+        if state is None:
+            raise InputError("the viscoelastic effect needs the loading device's displacement "
+                             "(FormContext(..., state=gf.components[0]))",
+                             fix="pass state= to FormContext in the device's _build_forms")
+        model, ctx, P = fc.model, fc.ctx, fc.model.P
+        kin, kin1 = fc.kin, fc.kin_prev
+        strain = kin.green_lagrange
+        Se1 = elastic_stress(model, kin1, ctx)                     # S_e^{n-1} (exact)
+        Se_now = elastic_stress(model, kinematics(state, axisymmetric=fc.axisymmetric,
+                                                  finite=model.finite), ctx)
+        const, Btot = None, 0
         for i in range(1, NBRANCH + 1):
             g, tau = P[f"g{i}"], P[f"tau{i}"]
             x = fc.dt / tau
             A, B = exp(-x), g * _factor(x)
-            stored = fc.history_field(9)                     # h_i^{n-2}
-            Ap, Bp = Parameter(0.0), Parameter(0.0)          # factors of step n-1
-            stored_cf = CF(tuple(stored[j] for j in range(9)), dims=(3, 3))
-            h_prev = Ap * stored_cf + Bp * (Se1 - Se2)       # h_i^{n-1}
-            h_now = A * h_prev + B * (Se - Se1)              # h_i^n (trial)
-            total = total + InnerProduct(h_now, dE)
-            fc.on_accept(_updater(stored, h_prev, Ap, Bp, fc.dt, g, tau))
-            fc.on_reset(lambda Ap=Ap, Bp=Bp: (Ap.Set(0.0), Bp.Set(0.0)))
-        return total
+            stored = fc.history_field(9)                           # h_i^{n-1}
+            H = stored.Reshape((3, 3))
+            const = A * H if const is None else const + A * H
+            Btot = Btot + B
+            fc.on_accept(_updater(stored, H, Se_now, Se1, fc.dt, g, tau))
+        return Btot * elastic_energy(model, kin, ctx) + InnerProduct(const - Btot * Se1, strain)
 
 
-def _updater(stored, h_prev, Ap, Bp, dt, g, tau):
-    """After step n: store h^{n-1} (needs u_{n-1}, u_{n-2}: called before the history shift),
-    and remember step n's factors for h^n."""
+def _updater(stored, H, Se_now, Se1, dt, g, tau):
+    """After an accepted step (before the history shift: u_hist[0] is still u_{n-1}):
+    h_i^n = A h_i^{n-1} + B (S_e(u_n) - S_e(u_{n-1})), projected into ``stored``."""
     tmp = GridFunction(stored.space)
-    flat = CF(tuple(h_prev[i, j] for i in range(3) for j in range(3)))
+    A, B = Parameter(0.0), Parameter(0.0)
+    h = A * H + B * (Se_now - Se1)
+    flat = CF(tuple(h[i, j] for i in range(3) for j in range(3))).Compile()
 
     def update():
+        x = dt.Get() / tau.Get()
+        A.Set(math.exp(-x))
+        B.Set(g.Get() * (-math.expm1(-x) / x))
         tmp.Set(flat)
         stored.vec.data = tmp.vec
-        x = dt.Get() / tau.Get()
-        Ap.Set(math.exp(-x))
-        Bp.Set(g.Get() * (-math.expm1(-x) / x))
     return update

@@ -78,7 +78,12 @@ def add_biphasic_terms(a, fc: FormContext, compiled):
     """
     model, kin, w, p, q = fc.model, fc.kin, fc.w, fc.p, fc.q
     vol_hist = fc.c1 * fc.kin_hist[0].vol + fc.c2 * fc.kin_hist[1].vol
-    energy = (model.solid_energy(kin, fc.ctx) - p * kin.vol) * w
+    energy = model.solid_energy(kin, fc.ctx) - p * kin.vol
+    for effect in model.effects:        # pseudo-energies of the step (e.g. viscoelastic stresses)
+        extra = effect.step_energy(fc) if hasattr(effect, "step_energy") else None
+        if extra is not None:
+            energy = energy + extra
+    energy = energy * w
     k = model.permeability(kin, fc.ctx)
     darcy = fc.theta * k * InnerProduct(kin.darcy_tensor() * scalar_gradient(p),
                                         scalar_gradient(q)) * w

@@ -51,7 +51,8 @@ class BiphasicProblem:
         V = VectorH1(mesh, order=order + 1, dirichletx=bnd.fix_x, dirichlety=bnd.fix_y)
         Q = H1(mesh, order=order, dirichlet=bnd.drained)
         L = H1(mesh, order=order + 1, definedon=mesh.Boundaries(bnd.platen))
-        N = NumberSpace(mesh)
+        # defined on the platen only: a global dof on every element would make its matrix row dense
+        N = NumberSpace(mesh, definedon=mesh.Boundaries(bnd.platen))
         self.X = V * Q * L * N
         self.V = V
         self.gf = GridFunction(self.X)

@@ -1,0 +1,32 @@
+"""ngcart: high-order NGSolve finite elements for biphasic articular cartilage.
+
+The main objects are imported lazily (NGSolve loads only when a solver object is used):
+``ngcart.Biphasic``, ``ngcart.load_experiment``, ``ngcart.load_model``, ``ngcart.simulate_experiment``,
+``ngcart.ForwardModel``, ``ngcart.MeshOptions``.
+"""
+from __future__ import annotations
+
+import importlib
+
+__version__ = "0.1.0"
+
+_LAZY = {
+    "Biphasic": "ngcart.model",
+    "load_experiment": "ngcart.experiment",
+    "load_model": "ngcart.modelfile",
+    "simulate_experiment": "ngcart.simulate",
+    "ForwardModel": "ngcart.forward",
+    "MeshOptions": "ngcart.setups",
+    "InputError": "ngcart.errors",
+    "SolverError": "ngcart.errors",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'ngcart' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_LAZY))

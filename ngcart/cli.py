@@ -46,6 +46,16 @@ def _length(text: str) -> float:
     return v
 
 
+def _rtol(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not 1e-8 <= v <= 0.1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a tolerance in [1e-8, 0.1]")
+    return v
+
+
 def _order(text: str) -> int:
     try:
         k = int(text)
@@ -70,6 +80,9 @@ def _add_simulate(sub) -> None:
     p.add_argument("--maxh", type=_length, default=None, metavar="MM",
                    help="maximum mesh size in mm (default: chosen by the solver)")
     p.add_argument("--order", type=_order, default=2, metavar="K", help="polynomial order (default 2)")
+    p.add_argument("--rtol", type=_rtol, default=1e-3, metavar="TOL",
+                   help="relative local error per time step of the force (default 1e-3; "
+                        "about that fraction of the peak over the whole curve)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_simulate)
 
@@ -103,7 +116,8 @@ def cmd_simulate(args) -> int:
         from .simulate import simulate_experiment
     except ImportError as e:
         raise NgcartError(f"the solver (ngcart.simulate) cannot be imported: {e}") from None
-    results = simulate_experiment(experiment, spec, maxh=args.maxh, order=args.order, progress=not args.quiet)
+    results = simulate_experiment(experiment, spec, maxh=args.maxh, order=args.order,
+                                  rtol=args.rtol, progress=not args.quiet)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     unit = experiment.specimen.force_unit

@@ -26,7 +26,7 @@ def _fls_at_peak(traj) -> float:
     return float(traj.fluid_force[i] / traj.force[i]) if traj.force[i] else 0.0
 
 
-def simulate_experiment(experiment, model_spec, *, maxh=None, order: int = 2, rtol: float = 1e-4,
+def simulate_experiment(experiment, model_spec, *, maxh=None, order: int = 2, rtol: float = 1e-3,
                         progress: bool = True, jit: bool = False) -> list[RunResult]:
     """Simulate every run of ``experiment`` with the model (a ModelSpec or a Biphasic)."""
     model = as_model(model_spec)

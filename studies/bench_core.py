@@ -16,19 +16,21 @@ import time
 from ngcart.setups import MeshOptions, build_problem
 from ngcart.verification import CASES, run_case
 
-#: settings chosen (studies/verification.py) to reach <= 1e-3 of the peak over the whole curve
+#: settings chosen to reach <= 1e-3 of the peak over the whole curve (and one at FEBio's accuracy class)
 SETTINGS = {
     "confined-ramp": (MeshOptions(order=3, layers=12, grading=200.0), 1e-3),
+    "confined-ramp (~0.3 %)": (MeshOptions(order=2, layers=6, grading=100.0), 1e-2),
     "unconfined-plane-strain": (MeshOptions(order=2), 1e-3),
     "unconfined-axisymmetric": (MeshOptions(order=2), 1e-3),
 }
 FEBIO = {"confined-ramp": "2.6 s, 370 steps, 1.1 % error",
+         "confined-ramp (~0.3 %)": "2.6 s, 370 steps, 1.1 % error",
          "unconfined-plane-strain": "26 s, 0.15 % error"}
 
 
 def bench(name, repeat=3):
     opts, rtol = SETTINGS[name]
-    case = CASES[name]()
+    case = CASES[name.split(" ")[0]]()
     t0 = time.perf_counter()
     problem = build_problem(case.experiment.specimen, case.experiment.test, case.model, opts)
     setup = time.perf_counter() - t0

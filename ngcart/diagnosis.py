@@ -22,7 +22,6 @@ rejected), else "noise".
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -32,7 +31,7 @@ from .effects import REGISTRY
 from .errors import SolverError
 from .model import catalog
 from .sensitivity import Space, fd_jacobian
-from .stats import score_test, whiteness
+from .stats import project_out, score_test, whiteness
 
 PHASES = {"displacement": ("ramp/peak", "early relaxation", "late relaxation", "equilibrium"),
           "force": ("loading", "early creep", "late creep", "equilibrium")}
@@ -112,7 +111,8 @@ class Candidate:
     nuisance: dict               # other parameters of the effect, held at their defaults
     signature: list              # per run: the projected, best feasible signature (observable units)
     signature_free: list         # per run: projected signature with the unconstrained coefficient
-    null_mismatch: float         # max |prediction at null - fitted prediction| / sigma
+    null_mismatch: float | None  # max |prediction at null - fitted prediction| / sigma (check_null)
+    adjusted: dict = field(default_factory=dict)   # fitted parameters re-adjusted (linearised)
     rank: int = 0
     error: str | None = None
 
@@ -126,11 +126,12 @@ class Candidate:
                 "p_value": self.p_value, "predicted_rms_over_noise": self.predicted_rms_over_noise,
                 "predicted_chi2": self.predicted_chi2, "parameters": list(self.parameters),
                 "null": self.null, "test": ", ".join(side[s] for s in self.sides),
-                "linearised_estimate": self.estimate, "nuisance_at_default": self.nuisance,
+                "linearised_estimate": self.estimate, "readjusted_fit_parameters": self.adjusted,
+                "nuisance_at_default": self.nuisance,
                 "null_mismatch_over_noise": self.null_mismatch, "error": self.error}
 
 
-def score_candidate(fit, effect: str, *, log=None) -> Candidate:
+def score_candidate(fit, effect: str, *, check_null: bool = False, log=None) -> Candidate:
     """Score test of ``effect`` at its null against the fitted model ``fit``."""
     effects = tuple(fit.effects) + (effect,)
     params = catalog(effects)
@@ -146,7 +147,7 @@ def score_candidate(fit, effect: str, *, log=None) -> Candidate:
 
     def failed(msg):
         return Candidate(effect, switch, null, sides, 0.0, 1.0, fit.chi2, fit.rms_over_noise, dict(null),
-                         nuisance, empty, empty, math.nan, error=msg)
+                         nuisance, empty, empty, None, error=msg)
 
     if not switch:
         return failed("the effect has no parameter with a null value: it cannot be tested")
@@ -155,19 +156,21 @@ def score_candidate(fit, effect: str, *, log=None) -> Candidate:
     values = dict(fit.values, **null, **nuisance)
     space = Space(switch, params, values, linear=True)
     try:
-        base = fm.predict(values, adapt=False)
+        # the null reproduces the fitted model, so the fit's prediction (same grids) is the base of
+        # the difference quotient; check_null replays the null to verify that (one more run)
+        base = fm.predict(values, adapt=False) if check_null else fit.prediction
         _, jac = fd_jacobian(fm, values, space, base=base, log=log)
     except SolverError as e:
         if log:
             log(f"candidate {effect}: {e}")
         return failed(f"solver failed: {e}")
-    mismatch = float(np.max(np.abs(np.concatenate(base) - np.concatenate(fit.prediction)))) / fit.noise
+    mismatch = (float(np.max(np.abs(np.concatenate(base) - np.concatenate(fit.prediction)))) / fit.noise
+                if check_null else None)
     Jpsi = np.vstack(jac) / fit.noise
     inner = [j for j, name in enumerate(fit.free) if not fit.at_bound.get(name)]
     J = fit.jacobian[:, inner]
     r = fit.weighted_residual
     st = score_test(J, Jpsi, r, sides)
-    from .stats import project_out
     Jp = project_out(J, Jpsi)
     coef_free = np.linalg.lstsq(Jp, project_out(J, r[:, None])[:, 0], rcond=None)[0]
     split = np.cumsum(runs)[:-1]
@@ -175,9 +178,17 @@ def score_candidate(fit, effect: str, *, log=None) -> Candidate:
     sig_free = np.split(Jp @ coef_free * fit.noise, split)
     dv = space.dvalue_dtheta(values)
     estimate = {name: null[name] + float(d * dv[j]) for j, (name, d) in enumerate(zip(switch, st.delta))}
+    # the fitted parameters' linearised response to adding the effect: d theta = J+ (r - Jpsi delta)
+    dtheta = np.zeros(len(fit.free))
+    if inner:
+        dtheta[inner] = np.linalg.lstsq(J, r - Jpsi @ st.delta, rcond=None)[0]
+    theta = fit.space.theta(fit.values) + dtheta
+    lo, hi = fit.space.bounds()
+    adjusted = fit.space.values(np.clip(theta, lo, hi))
     chi2_after = max(fit.chi2 - st.statistic, 0.0)
     return Candidate(effect, switch, null, sides, st.statistic, st.p_value, chi2_after,
-                     math.sqrt(chi2_after / n), estimate, nuisance, sig, sig_free, mismatch)
+                     math.sqrt(chi2_after / n), estimate, nuisance, sig, sig_free, mismatch,
+                     adjusted=adjusted)
 
 
 @dataclass(eq=False)
@@ -260,7 +271,8 @@ class Diagnosis:
         return names
 
 
-def diagnose(fit, *, candidates=None, alpha: float = ALPHA, log=None) -> Diagnosis:
+def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = False,
+             log=None) -> Diagnosis:
     """Diagnose a :class:`ngcart.fitting.FitResult` (see the module doc)."""
     messages = []
 
@@ -271,11 +283,11 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, log=None) -> Diagnos
 
     names = [e for e in (candidates if candidates is not None else sorted(REGISTRY))
              if e not in fit.effects]
-    cands = [score_candidate(fit, e, log=note) for e in names]
+    cands = [score_candidate(fit, e, check_null=check_null, log=note) for e in names]
     cands.sort(key=lambda c: (-c.statistic, c.p_value, c.effect))
     for i, c in enumerate(cands):
         c.rank = i + 1
-        if c.null_mismatch > 1e-3:
+        if c.null_mismatch is not None and c.null_mismatch > 1e-3:
             note(f"candidate {c.effect}: its null does not reproduce the model "
                  f"(max difference {c.null_mismatch:.2g} sigma)")
     wh = where(fit, alpha)
@@ -304,6 +316,3 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, log=None) -> Diagnos
                      f"({fit.noise_source}) may be too small")
     return Diagnosis(fit, wh, cands, verdict, effect, text, alpha, threshold, messages)
 
-
-def _replace_fit(dx: Diagnosis, fit) -> Diagnosis:
-    return dataclasses.replace(dx, fit=fit)

@@ -234,14 +234,16 @@ class FitResult:
         return names
 
     def refit(self, add=None, *, free=None, start: dict | None = None, **kw) -> "FitResult":
-        """Fit again with the effect ``add`` switched on (its non-fixed parameters freed, started
-        at ``start`` or the effect's default), reusing the forward models and the noise."""
+        """Fit again with the effect ``add`` switched on (its non-fixed parameters freed), started
+        at the fitted values updated by ``start`` (new parameters default to the effect's
+        defaults), reusing the forward models and the noise."""
         effects = tuple(self.effects) + ((add,) if add else ())
         cat = catalog(effects)
         values = dict(self.values)
         new = [n for n in cat if n not in values]
         for n in new:
-            values[n] = (start or {}).get(n, cat[n].default)
+            values[n] = cat[n].default
+        values.update(start or {})
         free = tuple(free) if free is not None else tuple(self.free) + tuple(
             n for n in new if not cat[n].fixed)
         spec = ModelSpec(self.kinematics, effects, values, free)
@@ -291,7 +293,7 @@ def _verdict(free, J, corr, stderr, values, at_bound) -> dict:
 def fit(experiment, model, free=None, *, noise: float | None = None, noise_source: str | None = None,
         options: MeshOptions | None = None, bank: ForwardBank | None = None,
         rtol: float = 1e-4, newton_tol: float = 1e-10, max_nfev: int = 40,
-        ftol: float = 1e-6, xtol: float = 1e-6, log=None) -> FitResult:
+        ftol: float = 1e-4, xtol: float = 1e-5, verbose: int = 0, log=None) -> FitResult:
     """Fit ``model`` (ModelSpec or Biphasic: its values are the start) to every run of ``experiment``.
 
     free: names to fit (default: the spec's [fit] free, else every non-fixed parameter).
@@ -376,7 +378,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     note(f"start: {_fmt(space.values(theta0))}, rms/noise = {math.sqrt(np.mean(r0 ** 2)):.3f}")
     with np.errstate(all="ignore"):
         sol = least_squares(residuals, theta0, jac=jacobian, bounds=(lo, hi), method="trf",
-                            x_scale=1.0, ftol=ftol, xtol=xtol, gtol=1e-10, max_nfev=max_nfev)
+                            x_scale=1.0, ftol=ftol, xtol=xtol, gtol=1e-10, max_nfev=max_nfev,
+                            verbose=verbose)
     theta = sol.x
     # refresh the prediction and the grids at the optimum (the last evaluation may be a rejected trial)
     r = residuals(theta)
@@ -391,7 +394,9 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     for j, name in enumerate(free):
         at_bound[name] = bool(sol.active_mask[j] != 0 or theta[j] - lo[j] < tol * max(1, abs(lo[j]))
                               or hi[j] - theta[j] < tol * max(1, abs(hi[j])))
-    inner = [j for j, name in enumerate(free) if not at_bound[name]]
+    norms = np.linalg.norm(J, axis=0)
+    dead = [name for j, name in enumerate(free) if norms[j] <= 1e-9 * max(norms.max(initial=0), 1e-300)]
+    inner = [j for j, name in enumerate(free) if not at_bound[name] and name not in dead]
     crit = information_criteria(chi2, n, len(free))
     scale = max(1.0, crit["reduced_chi2"])
     cov = np.full((len(free), len(free)), np.nan)
@@ -403,7 +408,10 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         corr = cov / np.outer(sd_theta, sd_theta)
     dv = space.dvalue_dtheta(final)
     stderr = {name: (float(sd_theta[j] * dv[j]) if j in inner else None) for j, name in enumerate(free)}
-    ident = _verdict(free, J, corr, stderr, final, at_bound)
+    ident = _verdict(free, J, corr, stderr, final, {**at_bound, **{d: True for d in dead}})
+    if dead:
+        ident["no_influence"] = dead
+        ident["verdict"] += ("; no influence on the prediction (not identifiable): " + ", ".join(dead))
     note(f"end: {_fmt(space.values(theta))}, rms/noise = {math.sqrt(chi2 / n):.3f} "
          f"({counts['nfev']} evaluations, {counts['failures']} solver failures)")
     return FitResult(

@@ -5,10 +5,12 @@ under force control, evaluated at each run's sample times (its CSV times, or the
 when the run has no data).  Between time steps the solution is interpolated by a monotone cubic
 (PCHIP); breakpoints of the load are time steps, so kinks are not smoothed.
 
-Sensitivities are finite differences on a frozen time grid: the adaptive grid of the base run
-is replayed for every perturbed run, and Newton is converged to ``newton_tol`` (1e-10 relative
-increment), so the difference quotient carries truncation error O(step) but no step-control
-noise.  Forward differences cost one run per parameter, central differences two.
+Sensitivities are tangent-linear (ngcart.solver.tangent: one back-substitution per parameter
+and step with the factorised Newton tangent) when the model's effects allow it, else finite
+differences on a frozen time grid: the adaptive grid of the base run is replayed for every
+perturbed run, and Newton is converged to ``newton_tol`` (1e-10 relative increment), so the
+difference quotient carries truncation error O(step) but no step-control noise.  Forward
+differences cost one run per parameter, central differences two.
 """
 from __future__ import annotations
 
@@ -87,25 +89,66 @@ class ForwardModel:
         return out
 
     def _observe(self, traj, i):
-        y = traj.force if self.observable == "force" else traj.delta
-        ts = self.sample_times(i)
-        if ts is traj.time or self.experiment.runs[i].data is None:
-            return y.copy()
-        return interpolate_segments(traj.time, y, ts, self.experiment.runs[i].history.breakpoints)
+        return self._observe_curve(traj, traj.force if self.observable == "force" else traj.delta, i)
 
     def predict(self, values: dict | None = None, *, adapt: bool = True) -> list:
         """Predicted observable per run at its sample times."""
         trajs = self.simulate(values, adapt=adapt)
         return [self._observe(tr, i) for i, tr in enumerate(trajs)]
 
+    def tangent_supported(self) -> bool:
+        from .solver.tangent import supported
+        return supported(self.model)
+
+    def tangent_jacobian(self, values: dict, names, *, adapt: bool = True):
+        """(prediction, [d prediction_i / d value]) by tangent-linear sensitivities.
+
+        One forward run; per step and parameter one extra residual-derivative evaluation and one
+        back-substitution with the step's factorised tangent (ngcart.solver.tangent).  The
+        sensitivity curves are interpolated to the sample times like the prediction.
+        """
+        from .solver.tangent import TangentLinear
+        names = tuple(names)
+        key = names
+        if getattr(self, "_tangent", None) is None or self._tangent.names != key:
+            self._tangent = TangentLinear(self.problem, names)
+        tl = self._tangent
+        self.model.set(**values)
+        preds, jacs = [], []
+        for i, run in enumerate(self.experiment.runs):
+            grid = None if (adapt or self.grids[i] is None) else self.grids[i]
+            traj = integrate(self.problem, run.history, control=self.control, rtol=self.rtol,
+                             newton_tol=self.newton_tol, times=grid, tangent=tl)
+            if grid is None:
+                self.grids[i] = traj.time
+            self.trajectories[i] = traj
+            preds.append(self._observe(traj, i))
+            curves = tl.force if self.observable == "force" else tl.delta
+            cols = [self._observe_curve(traj, np.asarray(curves[n]), i) for n in names]
+            jacs.append(np.column_stack(cols) if cols else np.zeros((len(preds[-1]), 0)))
+        self.evaluations += 1
+        return preds, jacs
+
+    def _observe_curve(self, traj, y, i):
+        ts = self.sample_times(i)
+        if ts is traj.time or self.experiment.runs[i].data is None:
+            return y.copy()
+        return interpolate_segments(traj.time, y, ts, self.experiment.runs[i].history.breakpoints)
+
     def jacobian(self, values: dict, names, *, log_names=(), rel_step: float = 1e-5,
-                 central: bool = False):
+                 central: bool = False, method: str = "auto"):
         """(prediction, [d prediction_i / d theta]) with theta = log(value) for ``log_names``.
 
-        The base run adapts its grid; the perturbed runs replay it.  Returns the prediction at
-        ``values`` and per run an array of shape (n_samples_i, len(names)).
+        method "tangent" (tangent-linear, exact to the Newton tolerance), "fd" (finite
+        differences: the base run adapts its grid, the perturbed runs replay it), or "auto"
+        (tangent when every effect supports it).  Returns the prediction at ``values`` and per
+        run an array of shape (n_samples_i, len(names)).
         """
         values = dict(self.model.values, **values)
+        if method == "tangent" or (method == "auto" and self.tangent_supported()):
+            base, jac = self.tangent_jacobian(values, names)
+            scale = np.array([values[n] if n in log_names else 1.0 for n in names])
+            return base, [j * scale for j in jac]
         base = self.predict(values, adapt=True)
         jac = [np.zeros((len(b), len(names))) for b in base]
         for j, name in enumerate(names):

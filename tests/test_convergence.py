@@ -29,5 +29,7 @@ def test_rate_matches_theory(rates, case, k, norm):
 def test_study_script_reports_the_same_rates(rates, tmp_path):
     """The script's --quick table is the study the rates above come from, and it saves its figure."""
     printed = convergence.main(["--quick", "--out", str(tmp_path)])
-    assert printed == pytest.approx(rates, rel=1e-9)
+    assert printed.keys() == rates.keys()
+    for key in rates:
+        assert printed[key] == pytest.approx(rates[key], rel=1e-9)
     assert (tmp_path / "convergence.png").stat().st_size > 10_000

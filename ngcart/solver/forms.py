@@ -71,10 +71,13 @@ class FormContext:
         self.reset_callbacks.append(fn)
 
 
-def add_biphasic_terms(a, fc: FormContext, compiled):
-    """Add the solid, coupling, Darcy and effect terms to the BilinearForm ``a``.
+def biphasic_integrands(fc: FormContext) -> dict:
+    """The integrands of the model's terms (per unit reference volume, times the weight w).
 
-    ``compiled(cf)`` compiles an integrand (``cf.Compile()``, optionally to machine code).
+    energy: a (pseudo-)energy whose Variation gives the solid and coupling residuals;
+    history: c1 vol1 + c2 vol2 times q (no trial function); darcy: -theta k J C^-1 Grad p . Grad q;
+    residuals: the effects' extra residual integrands.  Used to build the residual form and,
+    differentiated with ``cf.Diff(parameter)``, its parameter sensitivities.
     """
     model, kin, w, p, q = fc.model, fc.kin, fc.w, fc.p, fc.q
     vol_hist = fc.c1 * fc.kin_hist[0].vol + fc.c2 * fc.kin_hist[1].vol
@@ -83,15 +86,23 @@ def add_biphasic_terms(a, fc: FormContext, compiled):
         extra = effect.step_energy(fc) if hasattr(effect, "step_energy") else None
         if extra is not None:
             energy = energy + extra
-    energy = energy * w
     k = model.permeability(kin, fc.ctx)
     darcy = fc.theta * k * InnerProduct(kin.darcy_tensor() * scalar_gradient(p),
-                                        scalar_gradient(q)) * w
-    a += Variation(compiled(energy) * dx)
-    a += compiled(vol_hist * q * w) * dx
-    a += compiled(-darcy) * dx
-    for effect in model.effects:
-        term = effect.residual(fc)
-        if term is not None:
-            a += compiled(term * w) * dx
+                                        scalar_gradient(q))
+    residuals = [t * w for t in (e.residual(fc) for e in model.effects) if t is not None]
+    return {"energy": energy * w, "history": vol_hist * q * w, "darcy": -darcy * w,
+            "residuals": residuals}
+
+
+def add_biphasic_terms(a, fc: FormContext, compiled):
+    """Add the solid, coupling, Darcy and effect terms to the BilinearForm ``a``.
+
+    ``compiled(cf)`` compiles an integrand (``cf.Compile()``, optionally to machine code).
+    """
+    terms = biphasic_integrands(fc)
+    a += Variation(compiled(terms["energy"]) * dx)
+    a += compiled(terms["history"]) * dx
+    a += compiled(terms["darcy"]) * dx
+    for term in terms["residuals"]:
+        a += compiled(term) * dx
     return a

@@ -108,6 +108,7 @@ class Newton:
                 rep.reason = "residual is not finite"
                 return rep
             inv, new = self.jacobian(free, key)
+            self.last_inverse = inv         # the tangent-linear sensitivities reuse it
             rep.factorisations += int(new)
             t0 = time.perf_counter()
             self.du.data = inv * self.res

@@ -63,7 +63,7 @@ def _extrapolate(ts, xs, t):
 def integrate(problem, history, *, control: str = "displacement", rtol: float = 1e-4,
               order: int = 2, dt0: float | None = None, dt_max: float | None = None,
               newton_tol: float = 1e-9, max_cutbacks: int = 8, scales: dict | None = None,
-              progress=None, on_step=None, times=None) -> Trajectory:
+              progress=None, on_step=None, times=None, tangent=None) -> Trajectory:
     """Integrate ``problem`` over ``history`` (a :class:`ngcart.protocol.LoadHistory`).
 
     control: "displacement" (history gives delta(t), mm) or "force" (history gives F(t) of the
@@ -72,6 +72,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     times: replay this time grid (e.g. the grid of an earlier adaptive run) without error
     control, so that runs with perturbed parameters differ only by the parameters (finite-
     difference sensitivities); it must contain the history's breakpoints.
+    tangent: a :class:`ngcart.solver.tangent.TangentLinear` that advances the parameter
+    sensitivities after every accepted step (before the history shifts).
     """
     if control not in ("displacement", "force"):
         raise ValueError(f"control must be 'displacement' or 'force', not {control!r}")
@@ -83,6 +85,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     scales = scales or default_scales(problem, history, control)
     x = problem.gf.vec.FV().NumPy()
     problem.reset()
+    if tangent is not None:
+        tangent.reset()
     pblk, ublk = problem.blocks["p"], problem.blocks["u"]
     t_end = float(history.t_end)
     bps = [b for b in np.asarray(history.breakpoints, float) if b > 0]
@@ -158,6 +162,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         # accept
         t = tn
         steps += 1
+        if tangent is not None:
+            tangent.step(newton.last_inverse, free)
         problem.accept()
         rec_t.append(t)
         rec_d.append(problem.delta)

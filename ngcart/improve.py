@@ -1,0 +1,207 @@
+"""The loop: diagnose -> add the best effect -> refit, until nothing significant is left.
+
+    imp = improve(experiment, model)      # model: ModelSpec or Biphasic (the base model)
+    print(imp.report());  imp.write(out)  # improve.json, final_model.toml, figures
+
+Stage 0 fits the given model.  Each further stage takes the significant candidates of the last
+diagnosis in rank order and refits with the first one that lowers AIC (at most ``max_tries``
+tried; the added effect starts at the score test's linearised estimate).  The loop stops when the
+verdict is "noise" or "unexplained", when no candidate lowers AIC, or after ``max_stages``.
+
+Acceptance: an added effect is kept only if its stage, or a later one, brings rms/noise to at
+most ``far`` (default 2): a library effect that absorbs part of a misfit but leaves it far above
+the noise is a wrong mechanism mimicking the right one, and keeping it would blur the residual
+signature the user needs.  The final model is the last stage that passes; if that is not the
+last stage, the verdict is "unexplained".
+"""
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass, field
+
+from .diagnosis import ALPHA, diagnose
+from .fitting import fit as _fit
+
+FAR = 2.0
+
+
+@dataclass(eq=False)
+class Stage:
+    fit: object
+    diagnosis: object
+    added: str | None = None
+    predicted: float | None = None     # rms/noise predicted by the previous diagnosis
+    p_value: float | None = None
+    accepted: bool = True
+
+    @property
+    def effects(self) -> list:
+        return list(self.fit.effects)
+
+    def to_dict(self) -> dict:
+        f = self.fit
+        return {"effects": self.effects, "added": self.added, "accepted": self.accepted,
+                "rms_over_noise": f.rms_over_noise, "predicted_rms_over_noise": self.predicted,
+                "p_value": self.p_value, "chi2": f.chi2, "aic": f.aic, "bic": f.bic,
+                "n_free": len(f.free), "parameters": f.parameters_dict(),
+                "verdict": self.diagnosis.verdict, "effect": self.diagnosis.effect,
+                "candidates": [{"effect": c.effect, "p_value": c.p_value,
+                                "predicted_rms_over_noise": c.predicted_rms_over_noise}
+                               for c in self.diagnosis.candidates]}
+
+
+@dataclass(eq=False)
+class Improvement:
+    stages: list
+    final: Stage
+    verdict: str
+    explanation: str
+    tried: list = field(default_factory=list)      # refits that did not lower AIC
+    far: float = FAR
+    wall_time: float = 0.0
+    log: list = field(default_factory=list)
+
+    @property
+    def history(self) -> list:
+        return [s.to_dict() for s in self.stages]
+
+    def to_dict(self) -> dict:
+        f = self.final.fit
+        return {"history": self.history, "verdict": self.verdict, "explanation": self.explanation,
+                "final": {"effects": list(f.effects), "rms_over_noise": f.rms_over_noise, "aic": f.aic,
+                          "parameters": f.parameters_dict()},
+                "not_improving": self.tried, "acceptance_rms_over_noise": self.far,
+                "noise": {"sigma": f.noise, "unit": f.unit, "source": f.noise_source},
+                "wall_time_s": self.wall_time, "log": list(self.log)}
+
+    def report(self) -> str:
+        lines = ["[[Improve]] stage by stage"]
+        for i, s in enumerate(self.stages):
+            pred = f" (predicted {s.predicted:.2f})" if s.predicted is not None else ""
+            lines.append(f"    {i}. {'+ ' + s.added if s.added else 'base':<24} rms/noise = "
+                         f"{s.fit.rms_over_noise:7.3f}{pred}  AIC = {s.fit.aic:10.1f}  "
+                         f"verdict {s.diagnosis.verdict}" + ("" if s.accepted else "  [not accepted]"))
+        for t in self.tried:
+            lines.append(f"    tried + {t['effect']}: AIC {t['aic']:.1f} not lower -> not added")
+        lines.append(f"[[Final]] effects {list(self.final.fit.effects) or 'none'}: verdict {self.verdict}")
+        lines.append(f"    {self.explanation}")
+        lines.append(self.final.fit.report())
+        return "\n".join(lines)
+
+    __str__ = report
+
+    def write(self, out, *, figures: bool = True) -> list:
+        from pathlib import Path
+
+        from .model import catalog
+        from .modelfile import write_model
+        from .results import write_json
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / "improve.json", self.to_dict())
+        write_model(self.final.fit.spec(), out / "final_model.toml", catalog)
+        names = ["improve.json", "final_model.toml"]
+        if figures:
+            from .figures import plot_stages
+            names += [p.name for p in plot_stages(self, out)]
+        return names
+
+
+def free_for(fit, cand) -> tuple:
+    """Free parameters after adding ``cand``: the fit's, plus the switch parameters the score test
+    moved off their null (all of them if none moved), plus the effect's other non-fixed
+    parameters; with several switch parameters a numbered one (tau2) goes with its switch (g2)."""
+    from .model import catalog
+    params = catalog(tuple(fit.effects) + (cand.effect,))
+    active = [n for n in cand.parameters if cand.estimate[n] != cand.null[n]] or list(cand.parameters)
+    others = [n for n in cand.nuisance if not params[n].fixed]
+
+    def tag(n):
+        m = re.search(r"(\d+)$", n)
+        return m.group(1) if m else None
+    if len(cand.parameters) > 1:
+        tags = {tag(a) for a in active}
+        others = [n for n in others if tag(n) is None or tag(n) in tags]
+    return tuple(fit.free) + tuple(active) + tuple(others)
+
+
+def improve(experiment, model=None, *, fitted=None, free=None, options=None, bank=None,
+            candidates=None, alpha: float = ALPHA, far: float = FAR, max_stages: int = 4,
+            max_tries: int = 2, fit_kw: dict | None = None, log=None) -> Improvement:
+    """Run the loop (see the module doc); ``fitted`` skips the first fit."""
+    t0 = time.perf_counter()
+    messages = []
+    fit_kw = dict(fit_kw or {})
+
+    def note(m):
+        messages.append(m)
+        if log:
+            log(m)
+
+    first = fitted or _fit(experiment, model, free, options=options, bank=bank, **fit_kw)
+    dx = diagnose(first, candidates=candidates, alpha=alpha)
+    stages = [Stage(first, dx)]
+    note(f"stage 0 ({', '.join(first.effects) or 'base'}): rms/noise = {first.rms_over_noise:.3f}, "
+         f"AIC = {first.aic:.1f}, verdict {dx.verdict}" + (f" ({dx.effect})" if dx.effect else ""))
+    tried, stop = [], None
+    while stop is None:
+        cur = stages[-1]
+        if cur.diagnosis.verdict != "missing-effect":
+            stop = cur.diagnosis.verdict
+            break
+        if len(stages) > max_stages:
+            stop = "max-stages"
+            break
+        new = None
+        for cand in cur.diagnosis.significant[:max_tries]:
+            start = dict(cand.adjusted, **cand.estimate)
+            free_new = free_for(cur.fit, cand)
+            note(f"refit with + {cand.effect} (predicted rms/noise {cand.predicted_rms_over_noise:.3f}, "
+                 f"start {', '.join(f'{k}={v:.3g}' for k, v in cand.estimate.items())}, free {', '.join(free_new)})")
+            f2 = cur.fit.refit(add=cand.effect, start=start, free=free_new, **fit_kw)
+            if f2.aic < cur.fit.aic:
+                new = (cand, f2)
+                break
+            tried.append({"stage": len(stages), "effect": cand.effect, "aic": f2.aic,
+                          "rms_over_noise": f2.rms_over_noise})
+            note(f"  + {cand.effect}: AIC {f2.aic:.1f} is not below {cur.fit.aic:.1f}: not added")
+        if new is None:
+            stop = "no-improvement"
+            break
+        cand, f2 = new
+        d2 = diagnose(f2, candidates=candidates, alpha=alpha)
+        stages.append(Stage(f2, d2, cand.effect, cand.predicted_rms_over_noise, cand.p_value))
+        note(f"stage {len(stages) - 1} (+ {cand.effect}): rms/noise = {f2.rms_over_noise:.3f} "
+             f"(predicted {cand.predicted_rms_over_noise:.3f}), AIC = {f2.aic:.1f}, verdict {d2.verdict}"
+             + (f" ({d2.effect})" if d2.effect else ""))
+    # acceptance: the last stage at or below `far`, else the first stage
+    ok = [i for i, s in enumerate(stages) if s.fit.rms_over_noise <= far]
+    keep = ok[-1] if ok else 0
+    for i, s in enumerate(stages):
+        s.accepted = i <= keep
+    final = stages[keep]
+    last = stages[-1]
+    if keep < len(stages) - 1:
+        rejected = [s.added for s in stages[keep + 1:]]
+        verdict = "unexplained"
+        text = (f"library effects {', '.join(rejected)} absorb part of the misfit but leave rms/noise at "
+                f"{last.fit.rms_over_noise:.2f} (> {far:g}): not accepted. The remaining misfit of the "
+                f"{'base model' if keep == 0 else 'model ' + str(list(final.fit.effects))} is systematic "
+                f"(rms/noise {final.fit.rms_over_noise:.2f}); its residual signature per phase is the "
+                "lead for a new effect")
+    elif stop == "noise":
+        verdict, text = "noise", final.diagnosis.explanation
+    elif stop == "unexplained":
+        verdict, text = "unexplained", final.diagnosis.explanation
+    elif stop == "no-improvement":
+        verdict = "unexplained"
+        text = ("the score test names an effect, but refitting with it does not lower AIC; the "
+                "misfit is not explained by the library (rms/noise "
+                f"{final.fit.rms_over_noise:.2f})")
+    else:
+        verdict = final.diagnosis.verdict
+        text = f"stopped after {max_stages} added effects; " + final.diagnosis.explanation
+    note(f"final: {list(final.fit.effects) or 'base'}, rms/noise = {final.fit.rms_over_noise:.3f}, "
+         f"verdict {verdict}")
+    return Improvement(stages, final, verdict, text, tried, far, time.perf_counter() - t0, messages)

@@ -1,0 +1,86 @@
+"""Time integration: observed order of BE and BDF2, step cut-back, and error control.
+
+The references are the same spatial discretisation on a much finer uniform grid, so the
+differences are pure time-discretisation errors.  Rates from dt = T/16 ... T/64 (pre-asymptotic
+by ~0.1-0.2): assert BE in [0.8, 1.3] and BDF2 in [1.7, 2.4].
+"""
+import numpy as np
+import pytest
+
+from ngcart.errors import SolverError
+from ngcart.setups import MeshOptions, build_problem
+from ngcart.solver import newton as newton_mod
+from ngcart.solver.stepper import integrate
+from ngcart.verification import CASES
+
+
+@pytest.fixture(scope="module")
+def unconfined():
+    case = CASES["unconfined-axisymmetric"](t0=2.0, hold=6.0)
+    prob = build_problem(case.experiment.specimen, case.experiment.test, case.model,
+                         MeshOptions(order=1, maxh=0.5))
+    return case, prob
+
+
+def _uniform(n, t0=2.0, t_end=8.0):
+    """n steps per 2 s, landing on the ramp end."""
+    return np.unique(np.r_[np.linspace(0, t0, n + 1), np.linspace(t0, t_end, 3 * n + 1)])
+
+
+def _force_at_end(case, prob, grid, order):
+    tr = integrate(prob, case.experiment.runs[0].history, control="displacement", order=order,
+                   times=grid, newton_tol=1e-12)
+    return tr.force[-1]
+
+
+@pytest.mark.parametrize("order, lo, hi", [(1, 0.8, 1.3), (2, 1.7, 2.4)])
+def test_observed_order_of_accuracy(unconfined, order, lo, hi):
+    case, prob = unconfined
+    ref = _force_at_end(case, prob, _uniform(512), 2)   # dt 16x below the finest tested
+    ns = [8, 16, 32]
+    errs = [abs(_force_at_end(case, prob, _uniform(n), order) - ref) for n in ns]
+    rate = -np.polyfit(np.log(ns), np.log(errs), 1)[0]
+    assert lo <= rate <= hi, f"order {order}: observed rate {rate:.2f}, errors {errs}"
+
+
+def test_error_control_tightens_with_rtol(unconfined):
+    """The adaptive error falls with rtol and stays below it (max error over the curve / peak).
+
+    BDF2 steps scale like rtol^(1/3), the global error like rtol^(2/3): 100x tighter rtol should
+    give ~20x less error (measured 10x, 2.2e-4 -> 2.3e-5); assert at least 5x."""
+    case, prob = unconfined
+    hist = case.experiment.runs[0].history
+    ref = integrate(prob, hist, control="displacement", times=_uniform(512), newton_tol=1e-12)
+    errs = {}
+    for rtol in (1e-2, 1e-4):
+        tr = integrate(prob, hist, control="displacement", rtol=rtol)
+        fine = np.interp(tr.time, ref.time, ref.force)
+        errs[rtol] = np.max(np.abs(tr.force - fine)) / np.max(np.abs(fine))
+    assert errs[1e-4] < errs[1e-2] / 5
+    assert errs[1e-2] < 1e-2 and errs[1e-4] < 1e-4
+
+
+def test_newton_failure_cuts_the_step_back(unconfined, monkeypatch):
+    """A Newton failure at a large step is retried with dt/4 and the run completes."""
+    case, prob = unconfined
+    real = newton_mod.Newton.solve
+    calls = {"failed": 0}
+
+    def flaky(self, free, *, scales, key=None):
+        if prob.dt.Get() > 0.05 and calls["failed"] < 3:
+            calls["failed"] += 1
+            return newton_mod.NewtonReport(converged=False, reason="injected failure")
+        return real(self, free, scales=scales, key=key)
+
+    monkeypatch.setattr(newton_mod.Newton, "solve", flaky)
+    tr = integrate(prob, case.experiment.runs[0].history, control="displacement", rtol=1e-3)
+    assert calls["failed"] == 3 and tr.stats["cutbacks"] == 3
+    assert tr.time[-1] == pytest.approx(8.0)
+
+
+def test_persistent_failure_raises_a_clear_solver_error(unconfined, monkeypatch):
+    case, prob = unconfined
+    monkeypatch.setattr(newton_mod.Newton, "solve", lambda self, free, *, scales, key=None:
+                        newton_mod.NewtonReport(converged=False, reason="injected failure"))
+    with pytest.raises(SolverError, match="did not converge at t = 0 s.*injected failure"):
+        integrate(prob, case.experiment.runs[0].history, control="displacement")

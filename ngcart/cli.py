@@ -92,7 +92,9 @@ def model_summary(spec, catalog) -> dict:
     params = catalog(spec.effects)
     return {"file": spec.source, "kinematics": spec.kinematics, "effects": list(spec.effects),
             "parameters": {n: {"value": v, "unit": params[n].unit} for n, v in spec.parameters.items()},
-            "free": None if spec.free is None else list(spec.free)}
+            "free": None if spec.free is None else list(spec.free),
+            **({"plugins": [str(p) for p in spec.plugins]} if getattr(spec, "plugins", ()) else {}),
+            **({"options": spec.options} if getattr(spec, "options", None) else {})}
 
 
 def run_summary(result, force_unit: str) -> dict:
@@ -107,11 +109,11 @@ def run_summary(result, force_unit: str) -> dict:
 
 def cmd_simulate(args) -> int:
     from .experiment import load_experiment
-    from .modelfile import base_catalog, load_model
+    from .modelfile import load_model, registry_catalog
     from .results import plot_curves, write_json, write_prediction_csv
 
     experiment = load_experiment(args.experiment)
-    spec = load_model(args.model, base_catalog)
+    spec = load_model(args.model, registry_catalog)
     try:
         from .simulate import simulate_experiment
     except ImportError as e:
@@ -127,7 +129,7 @@ def cmd_simulate(args) -> int:
         "experiment": {"name": experiment.name, "file": experiment.path,
                        "geometry": experiment.specimen.geometry, "kind": experiment.test.kind,
                        "control": experiment.test.control},
-        "model": model_summary(spec, base_catalog),
+        "model": model_summary(spec, registry_catalog),
         "mesh": {"maxh_mm": args.maxh, "order": args.order},
         "runs": [run_summary(r, unit) for r in results],
     })
@@ -139,16 +141,88 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-# Later subcommands (effects, fit, diagnose, improve, demo, synth) go here, each as an
+# ----------------------------------------------------------------------------- effects
+
+
+def _add_effects(sub) -> None:
+    p = sub.add_parser("effects", help="list the registered effects with their parameters",
+                       description="List every registered effect: its equation, parameters with "
+                                   "default value, unit, bounds and null value (the value that "
+                                   "switches the effect off), and its options.")
+    p.add_argument("names", nargs="*", metavar="EFFECT", help="only these effects")
+    p.add_argument("--model", type=Path, metavar="MODEL.toml",
+                   help="also load the plugins (user effects) named in this model file")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=cmd_effects)
+
+
+def cmd_effects(args) -> int:
+    import json
+
+    from .effects import REGISTRY, describe, make_effect
+    if args.model is not None:
+        from .modelfile import load_model
+        load_model(args.model)
+    for n in args.names:
+        if n not in REGISTRY:
+            try:
+                make_effect(n)
+            except InputError as e:         # same message and suggestion, placed on the argument
+                raise InputError(e.problem, where="ngcart effects EFFECT", fix=e.fix) from None
+    names = args.names or sorted(REGISTRY)
+    if args.json:
+        print(json.dumps({n: {"summary": REGISTRY[n].summary(), "linear": REGISTRY[n].linear,
+                              "module": REGISTRY[n].__module__, "options": REGISTRY[n].options,
+                              "parameters": [{"name": p.name, "default": p.default, "unit": p.unit,
+                                              "bounds": list(p.bounds), "null": p.null,
+                                              "fixed": p.fixed, "log": p.log,
+                                              "description": p.description}
+                                             for p in REGISTRY[n].params]}
+                          for n in names}, indent=2))
+    else:
+        print(describe(names))
+    return 0
+
+
+def _add_depth_profile(sub) -> None:
+    p = sub.add_parser("depth-profile", help="fit the depth_modulus strain profile to local strains",
+                       description="Fit eps(x) = a exp(-b x) + c to measured equilibrium local "
+                                   "strains (CSV columns 'depth [-],strain [-]', depth normalised "
+                                   "0 = surface .. 1 = bone, compressive strain positive), print "
+                                   "a, b, c, eps0 and the [parameters] lines for depth_modulus, and "
+                                   "write a figure like the paper's Fig. 6.")
+    p.add_argument("csv", type=Path, metavar="STRAIN.csv")
+    p.add_argument("--out", type=Path, default=Path("."), metavar="DIR",
+                   help="folder for depth_profile.png (default: current folder)")
+    p.add_argument("--E0", type=float, default=None, metavar="MPA",
+                   help="plot E(x) in MPa for this E0 (default: E(x)/E0)")
+    p.set_defaults(func=cmd_depth_profile)
+
+
+def cmd_depth_profile(args) -> int:
+    from .effects.depth_modulus import fit_profile, plot_profile, read_profile_csv
+    fit = fit_profile(*read_profile_csv(args.csv))
+    png = plot_profile(fit, args.out / "depth_profile.png", E0=args.E0)
+    print(fit.report())
+    print(f"ngcart: wrote {png}")
+    return 0
+
+
+# Later subcommands (fit, diagnose, improve, demo, synth) go here, each as an
 # _add_<name>(sub) that registers its parser with set_defaults(func=cmd_<name>), plus cmd_<name>(args).
-COMMANDS = (_add_simulate,)
+COMMANDS = (_add_simulate, _add_effects, _add_depth_profile)
+
+
+def _commands():
+    from .loopcli import COMMANDS as loop     # fit, diagnose, improve, synth, demo
+    return COMMANDS + loop
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ngcart", description="Biphasic cartilage finite elements (NGSolve).")
     p.add_argument("--version", action="version", version=f"ngcart {version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in COMMANDS:
+    for add in _commands():
         add(sub)
     return p
 

@@ -77,12 +77,16 @@ class Measured:
 
 @dataclass(frozen=True)
 class Run:
-    """One loading run: its drive ``history``, the measured curve (or None) and the CSV it came from."""
+    """One loading run: its drive ``history``, the measured curve (or None) and the CSV it came from.
+
+    ``from_program``: the run has data *and* a TOML program; the history is the program and the
+    data's drive column agrees with it."""
 
     name: str
     history: LoadHistory
     data: Measured | None = None
     source: Path | None = None
+    from_program: bool = False
 
 
 @dataclass(frozen=True)
@@ -237,15 +241,16 @@ def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
     if not isinstance(name, str) or not name.strip():
         raise InputError(f"run name {name!r} is not a non-empty string", file=file, where=label,
                          fix='write name = "ramp 5 s"')
-    if ("data" in table) == ("program" in table):
-        raise InputError("a run needs exactly one of data or program" + (
-            " (both are given)" if "data" in table else ""), file=file, where=label,
-            fix='give data = "run.csv" for a measured curve, or program = [...] to prescribe the load')
+    if "data" not in table and "program" not in table:
+        raise InputError("a run needs data or program (or both)", file=file, where=label,
+                         fix='give data = "run.csv" for a measured curve, or program = [...] to prescribe the load')
     quantity = drive_quantity(specimen, test)
+    program = None
     if "program" in table:
-        history = from_program(table["program"], quantity, file=file, where=f"{label} program")
-        _check_drive(history, quantity, specimen, file=file, where=f"{label} program")
-        return Run(name, history)
+        program = from_program(table["program"], quantity, file=file, where=f"{label} program")
+        _check_drive(program, quantity, specimen, file=file, where=f"{label} program")
+        if "data" not in table:
+            return Run(name, program)
     if not isinstance(table["data"], str):
         raise InputError(f"data = {table['data']!r} is not a file name", file=file, where=f"{label} data",
                          fix='write data = "ramp_2s.csv"')
@@ -258,9 +263,34 @@ def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
     tol = None
     if test.control == "force" and noise is not None:  # do not chase force noise with vertices
         tol = max(1e-3 * float(np.max(np.abs(drive))), NOISE_TOLERANCE * noise)
+    if program is not None:
+        _check_agreement(program, data.time, drive, tol, test.control, specimen, name=name, file=file,
+                         where=label, csv=table["data"])
+        return Run(name, program, data, csv_path, from_program=True)
     history = from_samples(data.time, drive, tolerance=tol, file=str(csv_path), name=test.control)
     _check_drive(history, quantity, specimen, file=str(csv_path), where=f"{test.control} column")
     return Run(name, history, data, csv_path)
+
+
+#: a measured drive may depart from its program by this fraction of the program's peak
+PROGRAM_TOLERANCE = 0.01
+
+
+def _check_agreement(program, t, drive, tol, control, specimen, *, name, file, where, csv):
+    """A run with both a program and data: the data's drive column must follow the program."""
+    allowed = max(PROGRAM_TOLERANCE * program.peak, tol or 0.0)
+    unit = "mm" if control == "displacement" else specimen.force_unit
+    if t[-1] > program.t_end * (1 + 1e-9) + 1e-12:
+        raise InputError(f"run {name!r}: the data of {csv!r} run to t = {t[-1]:.6g} s but the program "
+                         f"ends at {program.t_end:.6g} s (data and program disagree)", file=file,
+                         where=where, fix="make the program as long as the data, or give only one of them")
+    dev = np.abs(drive - program(t))
+    i = int(np.argmax(dev))
+    if dev[i] > allowed:
+        raise InputError(f"run {name!r}: the measured {control} in {csv!r} is {drive[i]:.6g} {unit} at "
+                         f"t = {t[i]:.6g} s but the program prescribes {program(t[i]):.6g} {unit} (data "
+                         f"and program disagree by more than {allowed:.3g} {unit})", file=file, where=where,
+                         fix="correct the program or the data file, or give only one of them")
 
 
 def load_experiment(path) -> Experiment:
@@ -320,9 +350,9 @@ def write_experiment(exp: Experiment, path) -> Path:
     runs, used = [], set()
     for run in exp.runs:
         entry = {"name": run.name}
-        if run.data is None:
+        if run.from_program or run.data is None:
             entry["program"] = run.history.to_program(exp.drive_quantity)
-        else:
+        if run.data is not None:
             same = run.source is not None and run.source.parent.resolve() == path.parent.resolve()
             csv_name = run.source.name if same else f"{path.stem}_{_slug(run.name)}.csv"
             while csv_name in used:

@@ -8,7 +8,8 @@ Objective: chi^2 = sum_runs sum_i ((prediction_i - measured_i) / sigma)^2 with s
 the observable (force under displacement control, displacement under force control), minimised
 by ``scipy.optimize.least_squares`` (trust-region reflective, bounds from the parameters'
 physical ranges) in the parameter space of :class:`ngcart.sensitivity.Space` (log for E, k0),
-with the finite-difference Jacobian of :func:`ngcart.sensitivity.fd_jacobian` on frozen grids.
+with the Jacobian of :func:`ngcart.sensitivity.sensitivities`: tangent-linear (computed in the
+same run as the prediction) when the model supports it, else finite differences on frozen grids.
 A parameter set where the solver fails returns non-finite residuals: the optimiser then steps
 back (shrinks its trust region) and the event is logged in ``FitResult.log``.
 
@@ -28,7 +29,7 @@ from scipy.optimize import least_squares
 from .errors import InputError, SolverError
 from .model import Biphasic, catalog
 from .modelfile import ModelSpec
-from .sensitivity import ForwardBank, Space, fd_jacobian
+from .sensitivity import ForwardBank, Space, fd_jacobian, sensitivities
 from .setups import MeshOptions
 from .stats import collinearity_index, estimate_noise, information_criteria
 
@@ -114,6 +115,7 @@ class FitResult:
     wall_time: float
     log: list = field(default_factory=list)
     grids: list = field(default_factory=list)   # the adaptive time grids of the runs at the optimum
+    sensitivity: str = ""
     bank: ForwardBank | None = None
 
     # -- derived -----------------------------------------------------------------------------
@@ -175,8 +177,7 @@ class FitResult:
                      for name, t, m, p in zip(self.runs, self.times, self.measured, self.prediction)],
             "optimizer": {"method": "scipy.optimize.least_squares (trf)", "success": self.success,
                           "message": self.message, "nfev": self.nfev, "njev": self.njev,
-                          "sensitivities": "finite differences on frozen time grids "
-                                           "(Newton tol 1e-10, relative step 1e-6)",
+                          "sensitivities": self.sensitivity,
                           "wall_time_s": self.wall_time},
             "log": list(self.log),
         }
@@ -293,13 +294,23 @@ def _verdict(free, J, corr, stderr, values, at_bound) -> dict:
 def fit(experiment, model, free=None, *, noise: float | None = None, noise_source: str | None = None,
         options: MeshOptions | None = None, bank: ForwardBank | None = None,
         rtol: float = 1e-4, newton_tol: float = 1e-10, max_nfev: int = 40,
-        ftol: float = 1e-4, xtol: float = 1e-5, verbose: int = 0, log=None) -> FitResult:
+        ftol: float = 1e-4, xtol: float = 1e-5, alternatives=(), sensitivity: str = "auto",
+        update: str = "broyden", optimize: bool = True, verbose: int = 0, log=None) -> FitResult:
     """Fit ``model`` (ModelSpec or Biphasic: its values are the start) to every run of ``experiment``.
 
     free: names to fit (default: the spec's [fit] free, else every non-fixed parameter).
     noise: sigma of the observable (default: experiment file, else estimated; see noise_level).
     bank: forward models to reuse (default: a new ForwardBank with ``options``).
+    sensitivity: "auto" (tangent-linear when the model supports it, else finite differences),
+    "tangent" or "fd".
+    update: with finite differences, "broyden" (default) updates the Jacobian by Broyden's rank-one
+    formula between exact ones (at the start and at the optimum, finishing with exact Jacobians if
+    they still find a noticeable step); "exact" recomputes it at every iteration.
+    optimize: False evaluates the result (residuals, Jacobian, stderr) at the given values.
+    alternatives: further start points (dicts of values updating the start); the best is used.
     log: callable(str) for progress messages (they are also kept in ``FitResult.log``).
+    ftol, xtol: scipy's stopping tolerances; ftol = 1e-4 stops when chi^2 falls by less than
+    1e-4 of itself per step (far below its statistical spread sqrt(2 n)).
     """
     t0 = time.perf_counter()
     check_data(experiment)
@@ -329,17 +340,26 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
             log(msg)
 
     space = Space(free, params, values)
+    use_tangent = sensitivity == "tangent" or (sensitivity == "auto" and fm.tangent_supported())
+    method = "tangent-linear" if use_tangent else "finite differences on frozen time grids"
     fixed = {k: v for k, v in values.items() if k not in free}
-    cache = {"theta": None, "pred": None, "jac": {}, "last_jac": None}
-    counts = {"nfev": 0, "njev": 0, "failures": 0}
+    cache = {"theta": None, "pred": None, "r": None, "jac": {}, "last_jac": None, "last": None}
+    counts = {"nfev": 0, "njev": 0, "failures": 0, "broyden": 0}
+    broyden = False
 
     def full(theta):
         return dict(fixed, **space.values(theta))
 
     def residuals(theta):
+        if cache["theta"] is not None and np.array_equal(cache["theta"], theta):
+            return cache["r"]          # e.g. scipy's first call at the start we evaluated
         counts["nfev"] += 1
         try:
-            pred = fm.predict(full(theta), adapt=True)
+            if use_tangent:          # prediction and Jacobian in one run
+                pred, jac, _ = sensitivities(fm, full(theta), space, method="tangent", adapt=True)
+                cache["jac"] = {theta.tobytes(): np.vstack(jac) / sigma}
+            else:
+                pred = fm.predict(full(theta), adapt=True)
         except (SolverError, InputError) as e:
             counts["failures"] += 1
             cache["theta"] = None
@@ -347,13 +367,30 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
                  "(non-finite residual, the optimiser shrinks its step)")
             return np.full(n, np.nan)
         cache["theta"], cache["pred"] = theta.copy(), pred
-        return (np.concatenate(pred) - y) / sigma
+        cache["r"] = (np.concatenate(pred) - y) / sigma
+        return cache["r"].copy()
 
-    def jacobian(theta, *_):
+    def jacobian(theta, *_, exact=False):
         counts["njev"] += 1
         key = theta.tobytes()
+        if key not in cache["jac"] and use_tangent:
+            cache["theta"] = None
+            residuals(theta)
         if key in cache["jac"]:
+            cache["last_jac"] = cache["jac"][key]
+            cache["last"] = (theta.copy(), residuals(theta))
             return cache["jac"][key]
+        r_now = residuals(theta)
+        if broyden and not exact and cache["last"] is not None and cache["last_jac"] is not None:
+            # Broyden's rank-one update of the previous Jacobian along the accepted step
+            th_prev, r_prev = cache["last"]
+            step = theta - th_prev
+            if step @ step > 0:
+                Jp = cache["last_jac"]
+                J = Jp + np.outer(r_now - r_prev - Jp @ step, step) / (step @ step)
+                cache["last_jac"], cache["last"] = J, (theta.copy(), r_now)
+                counts["broyden"] += 1
+                return J
         base = cache["pred"] if cache["theta"] is not None and np.array_equal(cache["theta"], theta) \
             else None
         try:
@@ -365,34 +402,59 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
             return cache["last_jac"]
         J = np.vstack(jac) / sigma
         cache["jac"] = {key: J}
-        cache["last_jac"] = J
+        cache["last_jac"], cache["last"] = J, (theta.copy(), r_now)
         return J
 
-    theta0 = space.theta(values)
+    def solve(theta_start, use_broyden):
+        nonlocal broyden
+        broyden = use_broyden
+        with np.errstate(all="ignore"):
+            return least_squares(residuals, theta_start, jac=jacobian, bounds=(lo, hi), method="trf",
+                                 x_scale=1.0, ftol=ftol, xtol=xtol, gtol=1e-10, max_nfev=max_nfev,
+                                 verbose=verbose)
+
     lo, hi = space.bounds()
-    theta0 = np.clip(theta0, lo, hi)
+    theta0 = np.clip(space.theta(values), lo, hi)
     r0 = residuals(theta0)
+    for alt in alternatives:               # other start points: keep the best
+        th = np.clip(space.theta(dict(values, **alt)), lo, hi)
+        r1 = residuals(th)
+        if np.all(np.isfinite(r1)) and (not np.all(np.isfinite(r0)) or r1 @ r1 < r0 @ r0):
+            theta0, r0 = th, r1
     if not np.all(np.isfinite(r0)):
         raise SolverError("the solver fails at the starting parameters "
                           f"({_fmt(space.values(theta0))}); give start values closer to the data")
+    residuals(theta0)                      # the cache and the grids belong to the chosen start
     note(f"start: {_fmt(space.values(theta0))}, rms/noise = {math.sqrt(np.mean(r0 ** 2)):.3f}")
-    with np.errstate(all="ignore"):
-        sol = least_squares(residuals, theta0, jac=jacobian, bounds=(lo, hi), method="trf",
-                            x_scale=1.0, ftol=ftol, xtol=xtol, gtol=1e-10, max_nfev=max_nfev,
-                            verbose=verbose)
-    theta = sol.x
+    if optimize:
+        sol = solve(theta0, not use_tangent and update == "broyden")
+        if broyden:
+            # Broyden's Jacobian is approximate: check the optimum with the exact one, and finish
+            # with exact Jacobians if a Gauss-Newton step would still lower chi^2 noticeably
+            r1 = residuals(sol.x)
+            J1 = jacobian(sol.x, exact=True)
+            step = np.linalg.lstsq(J1, -r1, rcond=None)[0]
+            gain = float(r1 @ r1 - np.sum((r1 + J1 @ step) ** 2))
+            if gain > max(0.1, 10 * ftol * float(r1 @ r1)):
+                note(f"Broyden Jacobian: a Gauss-Newton step with the exact one still gains {gain:.3g} "
+                     "in chi2; continuing with exact Jacobians")
+                sol = solve(sol.x, False)
+        theta, success, message, active = sol.x, bool(sol.success), str(sol.message), sol.active_mask
+    else:
+        theta, success, message = theta0, True, "evaluated at the given values (no optimisation)"
+        active = np.zeros(len(free), int)
     # refresh the prediction and the grids at the optimum (the last evaluation may be a rejected trial)
-    r = residuals(theta)
+    r = residuals(theta).copy()
     if not np.all(np.isfinite(r)):
         raise SolverError(f"the solver fails at the fitted parameters {_fmt(space.values(theta))}")
-    J = jacobian(theta)
+    J = jacobian(theta, exact=True)
     pred = cache["pred"]
     final = full(theta)
     chi2 = float(r @ r)
     at_bound = {}
     tol = 1e-6
     for j, name in enumerate(free):
-        at_bound[name] = bool(sol.active_mask[j] != 0 or theta[j] - lo[j] < tol * max(1, abs(lo[j]))
+        at_bound[name] = bool(active[j] != 0 or theta[j] - lo[j] < tol * max(1, abs(lo[j]))
                               or hi[j] - theta[j] < tol * max(1, abs(hi[j])))
     norms = np.linalg.norm(J, axis=0)
     dead = [name for j, name in enumerate(free) if norms[j] <= 1e-9 * max(norms.max(initial=0), 1e-300)]
@@ -413,7 +475,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         ident["no_influence"] = dead
         ident["verdict"] += ("; no influence on the prediction (not identifiable): " + ", ".join(dead))
     note(f"end: {_fmt(space.values(theta))}, rms/noise = {math.sqrt(chi2 / n):.3f} "
-         f"({counts['nfev']} evaluations, {counts['failures']} solver failures)")
+         f"({counts['nfev']} evaluations, {counts['njev'] - counts['broyden']} exact and "
+         f"{counts['broyden']} Broyden Jacobians, {counts['failures']} solver failures)")
     return FitResult(
         experiment=experiment, kinematics=kin, effects=tuple(effects), values=final, free=free,
         stderr=stderr, at_bound=at_bound, start={k: values[k] for k in free}, correlation=corr,
@@ -422,9 +485,9 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         times=[fm.sample_times(i) for i in range(len(experiment.runs))], measured=measured,
         prediction=pred, jacobian=J, space=space, chi2=chi2, n_points=n, aic=crit["aic"],
         bic=crit["bic"], identifiability=ident, stderr_scale=math.sqrt(scale),
-        success=bool(sol.success), message=str(sol.message), nfev=counts["nfev"],
+        success=success, message=message, nfev=counts["nfev"],
         njev=counts["njev"], wall_time=time.perf_counter() - t0, log=messages,
-        grids=[None if g is None else g.copy() for g in fm.grids], bank=bank)
+        grids=[None if g is None else g.copy() for g in fm.grids], sensitivity=method, bank=bank)
 
 
 def _fmt(values: dict) -> str:

@@ -98,7 +98,7 @@ class ForwardModel:
 
     def tangent_supported(self) -> bool:
         from .solver.tangent import supported
-        return supported(self.model)
+        return supported(self.model, self.problem.fc)
 
     def tangent_jacobian(self, values: dict, names, *, adapt: bool = True):
         """(prediction, [d prediction_i / d value]) by tangent-linear sensitivities.
@@ -109,10 +109,10 @@ class ForwardModel:
         """
         from .solver.tangent import TangentLinear
         names = tuple(names)
-        key = names
-        if getattr(self, "_tangent", None) is None or self._tangent.names != key:
-            self._tangent = TangentLinear(self.problem, names)
-        tl = self._tangent
+        cache = self.__dict__.setdefault("_tangents", {})    # one per name set: forms build once
+        if names not in cache:
+            cache[names] = TangentLinear(self.problem, names)
+        tl = cache[names]
         self.model.set(**values)
         preds, jacs = [], []
         for i, run in enumerate(self.experiment.runs):

@@ -105,6 +105,10 @@ class Improvement:
         if figures:
             from .figures import plot_stages
             names += [p.name for p in plot_stages(self, out)]
+        for i, s in enumerate(self.stages):        # each stage's fit and diagnosis, with figures
+            s.fit.write(out / f"stage{i}", figures=figures)
+            s.diagnosis.write(out / f"stage{i}", figures=figures)
+            names.append(f"stage{i}/")
         return names
 
 
@@ -155,11 +159,12 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
             break
         new = None
         for cand in cur.diagnosis.significant[:max_tries]:
-            start = dict(cand.adjusted, **cand.estimate)
+            start = dict(cand.estimate)
             free_new = free_for(cur.fit, cand)
             note(f"refit with + {cand.effect} (predicted rms/noise {cand.predicted_rms_over_noise:.3f}, "
                  f"start {', '.join(f'{k}={v:.3g}' for k, v in cand.estimate.items())}, free {', '.join(free_new)})")
-            f2 = cur.fit.refit(add=cand.effect, start=start, free=free_new, **fit_kw)
+            f2 = cur.fit.refit(add=cand.effect, start=start, free=free_new, alternatives=[cand.adjusted],
+                               **fit_kw)
             if f2.aic < cur.fit.aic:
                 new = (cand, f2)
                 break

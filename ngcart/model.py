@@ -74,8 +74,13 @@ class Biphasic:
 
     @classmethod
     def from_spec(cls, spec) -> "Biphasic":
-        """Build from a :class:`ngcart.modelfile.ModelSpec`."""
-        return cls(spec.kinematics, spec.effects, **spec.parameters)
+        """Build from a :class:`ngcart.modelfile.ModelSpec` (effects with their options)."""
+        if getattr(spec, "plugins", ()):
+            from .effects import load_plugins
+            load_plugins(spec.plugins)              # no-op when load_model already ran them
+        options = getattr(spec, "options", None) or {}
+        effects = [make_effect(n, options=options.get(n)) for n in spec.effects]
+        return cls(spec.kinematics, effects, **spec.parameters)
 
     # -- constitutive terms -----------------------------------------------------------------
     def context(self, *, depth, axisymmetric: bool) -> ModelContext:

@@ -1,11 +1,22 @@
 """Model files: kinematics, effects, parameter values (with units) and the fit's free parameters.
 
 A *catalog* is a callable ``catalog(effects) -> dict[str, Param]`` giving every Param of the base
-model plus the named effects (raising InputError for an unknown effect).
+model plus the named effects (raising InputError for an unknown effect); the default is the
+effects registry (:func:`registry_catalog`).
+
+    [model]
+    kinematics = "finite"
+    effects = ["depth_modulus", "strain_permeability", "fibrils"]
+    plugins = ["my_effect.py"]            # user effect files, relative to this file (optional)
+    [model.fibrils]                       # options of one effect (optional)
+    directions = ["x", "hoop"]
+    [parameters]
+    E = "0.44 MPa"
+    M = 38
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -21,13 +32,17 @@ Catalog = Callable[[tuple], "dict[str, Param]"]
 @dataclass(frozen=True)
 class ModelSpec:
     """kinematics: "small" | "finite"; parameters: every catalog parameter in internal units;
-    free: names to fit ([fit] free) or None when the file has no [fit] table."""
+    free: names to fit ([fit] free) or None when the file has no [fit] table;
+    plugins: resolved paths of user effect files (loaded before the effects are looked up);
+    options: effect name -> its options ([model.<effect>] tables)."""
 
     kinematics: str
     effects: tuple[str, ...]
     parameters: dict[str, float]
     free: tuple[str, ...] | None = None
     source: Path | None = None
+    plugins: tuple[Path, ...] = ()
+    options: dict = field(default_factory=dict)
 
 
 def base_catalog(effects) -> dict[str, Param]:
@@ -36,6 +51,12 @@ def base_catalog(effects) -> dict[str, Param]:
         raise InputError(f"unknown effect {effects[0]!r}", where="[model] effects",
                          fix="no effects are available yet: use effects = []")
     return dict(BASE_PARAMS)
+
+
+def registry_catalog(effects) -> dict[str, Param]:
+    """Base parameters plus those of the registered effects (:func:`ngcart.effects.catalog`)."""
+    from .effects import catalog
+    return catalog(effects)
 
 
 def _names(value, what, *, file, where) -> tuple[str, ...]:
@@ -55,18 +76,55 @@ def _catalog(catalog, effects, *, file) -> dict[str, Param]:
         raise InputError(e.problem, file=file, where=e.where or "[model] effects", fix=e.fix) from None
 
 
-def load_model(path, catalog: Catalog = base_catalog) -> ModelSpec:
+MODEL_KEYS = ("kinematics", "effects", "plugins")
+
+
+def _plugins(model, path, *, file) -> tuple[Path, ...]:
+    value = model.get("plugins", [])
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise InputError(f"plugins must be a list of file names, got {value!r}", file=file,
+                         where="[model] plugins", fix='write plugins = ["my_effect.py"]')
+    if not value:
+        return ()
+    from .effects import load_plugins
+    return load_plugins(value, path.parent, file=file)
+
+
+def _options(model, effects, *, file) -> dict:
+    options = {}
+    for key, value in model.items():
+        if key in MODEL_KEYS:
+            continue
+        if key not in effects:
+            if isinstance(value, dict):
+                raise InputError(f"options for effect {key!r}, which is not in effects", file=file,
+                                 where=f"[model.{key}]", fix=f"add {key!r} to [model] effects or remove "
+                                 f"[model.{key}]")
+            check_keys({key: value}, MODEL_KEYS + tuple(effects), file=file, where="[model]")
+        options[key] = dict(expect_table(value, file=file, where=f"[model.{key}]"))
+    if options:
+        from .effects import make_effect
+        for name, opts in options.items():
+            make_effect(name, file=file, options=opts)        # validates the option names/values
+    return options
+
+
+def load_model(path, catalog: Catalog | None = None) -> ModelSpec:
     """Read a model TOML file; missing [model] keys default to small kinematics and no effects,
-    missing parameters take Param.default; each value is unit-converted and range-checked."""
+    missing parameters take Param.default; each value is unit-converted and range-checked.
+    ``catalog`` defaults to the effects registry; plugin files are loaded first."""
     path = Path(path)
     file = str(path)
+    catalog = catalog or registry_catalog
     doc = read_toml(path)
     check_keys(doc, ("model", "parameters", "fit"), file=file, where="top level")
     model = expect_table(doc.get("model", {}), file=file, where="[model]")
-    check_keys(model, ("kinematics", "effects"), file=file, where="[model]")
-    kinematics = choice(model.get("kinematics", "small"), KINEMATICS, file=file, where="[model] kinematics")
     effects = _names(model.get("effects", []), "effects", file=file, where="[model] effects")
+    check_keys(model, MODEL_KEYS + effects, file=file, where="[model]")
+    kinematics = choice(model.get("kinematics", "small"), KINEMATICS, file=file, where="[model] kinematics")
+    plugins = _plugins(model, path, file=file)
     params = _catalog(catalog, effects, file=file)
+    options = _options(model, effects, file=file)
     given = expect_table(doc.get("parameters", {}), file=file, where="[parameters]")
     for name in given:
         if name not in params:
@@ -91,20 +149,29 @@ def load_model(path, catalog: Catalog = base_catalog) -> ModelSpec:
             if name not in params:
                 raise InputError(f"unknown parameter {name!r}", file=file, where="[fit] free",
                                  fix=unknown_name_fix(name, params))
-    return ModelSpec(kinematics, effects, values, free, path)
+    return ModelSpec(kinematics, effects, values, free, path, plugins, options)
 
 
-def model_doc(spec: ModelSpec, catalog: Catalog = base_catalog) -> dict:
-    """The TOML document of ``spec``: parameters as strings with internal units, e.g. "0.44 MPa"."""
-    params = _catalog(catalog, spec.effects, file=None)
-    doc = {"model": {"kinematics": spec.kinematics, "effects": list(spec.effects)},
+def model_doc(spec: ModelSpec, catalog: Catalog | None = None, *, base_dir=None) -> dict:
+    """The TOML document of ``spec``: parameters as strings with internal units, e.g. "0.44 MPa".
+    Plugin paths are written relative to ``base_dir`` (the new file's folder) when given."""
+    import os
+    params = _catalog(catalog or registry_catalog, spec.effects, file=None)
+    model = {"kinematics": spec.kinematics, "effects": list(spec.effects)}
+    if spec.plugins:
+        model["plugins"] = [Path(os.path.relpath(p, base_dir)).as_posix() if base_dir else str(p)
+                            for p in spec.plugins]
+    for name, opts in (spec.options or {}).items():
+        model[name] = dict(opts)
+    doc = {"model": model,
            "parameters": {n: format_quantity(v, params[n].dimension) for n, v in spec.parameters.items()}}
     if spec.free is not None:
         doc["fit"] = {"free": list(spec.free)}
     return doc
 
 
-def write_model(spec: ModelSpec, path, catalog: Catalog = base_catalog) -> Path:
+def write_model(spec: ModelSpec, path, catalog: Catalog | None = None) -> Path:
     """Write ``spec`` as a model TOML file (atomically); ``load_model`` reads it back unchanged."""
     from .results import write_atomic
-    return write_atomic(path, dumps(model_doc(spec, catalog)))
+    base = Path(path).resolve().parent
+    return write_atomic(path, dumps(model_doc(spec, catalog, base_dir=base)))

@@ -1,12 +1,15 @@
-"""Forward models per model structure, the fit's parameter space, and finite-difference sensitivities.
+"""Forward models per model structure, the fit's parameter space, and the sensitivities.
 
-Sensitivities are **finite differences on a frozen time grid** (not tangent-linear): the base run
-adapts its time steps, every perturbed run replays exactly those steps, and Newton converges to
-``newton_tol`` = 1e-10 (relative increment), so the difference quotient has truncation error
-O(step) and no step-control noise.  With the default relative step 1e-6 the derivative noise is
-~1e-4 of the signal for nonlinear problems (Newton residue 1e-10 / 1e-6) and round-off level
-for linear ones; ``tests/test_sensitivity.py`` checks forward against central differences over a
-step study and against the closed-form derivative of the confined-compression solution.
+Sensitivities (:func:`sensitivities`) are **tangent-linear** when every effect of the model
+supports it (:mod:`ngcart.solver.tangent`: one back-substitution with the factorised Newton
+tangent per parameter and step, computed in the same run as the prediction), else **finite
+differences on a frozen time grid** (:func:`fd_jacobian`): the base run adapts its time steps,
+every perturbed run replays exactly those steps, and Newton converges to ``newton_tol`` = 1e-10
+(relative increment), so the difference quotient has truncation error O(step) and no
+step-control noise.  With the default relative step 1e-6 the derivative noise is ~1e-4 of the
+signal or less; ``tests/test_sensitivity.py`` checks both against each other, forward against
+central differences over a step study, and both against the closed-form derivative of the
+confined-compression solution.
 
 Parameter space theta (what scipy sees):  theta = ln(value) for ``Param.log`` parameters (they
 span decades: E, k0), else theta = value / scale with a fixed scale (|start value|, else
@@ -140,3 +143,21 @@ def fd_jacobian(fm: ForwardModel, values: dict, space: Space, *, base=None, rel_
     fm.model.set(**values)
     return base, jac
 
+
+
+def sensitivities(fm: ForwardModel, values: dict, space: Space, *, method: str = "auto",
+                  adapt: bool = True, base=None, rel_step: float = 1e-6, log=None):
+    """(prediction, per-run d prediction / d theta, method used).
+
+    method: "tangent", "fd" or "auto" (tangent-linear when the model supports it).  adapt: the
+    tangent run adapts its grid (else it replays ``fm.grids``); ``base``: see fd_jacobian.
+    """
+    values = dict(fm.model.values, **values)
+    if method == "tangent" or (method == "auto" and fm.tangent_supported()):
+        pred, jac = fm.tangent_jacobian(values, space.names, adapt=adapt)
+        dv = space.dvalue_dtheta(values)
+        return pred, [j * dv for j in jac], "tangent-linear"
+    if base is None and not adapt:
+        base = fm.predict(values, adapt=False)
+    pred, jac = fd_jacobian(fm, values, space, base=base, rel_step=rel_step, log=log)
+    return pred, jac, "finite differences"

@@ -6,7 +6,7 @@
 Each run is sampled on the segments of its load program: ``per_segment`` uniform samples on every
 ramp, and on every hold ``per_segment`` samples spaced geometrically (dense right after the ramp,
 where the response changes fastest; test machines often log this way), always including the
-program's breakpoints (so the drive read back from the CSV reproduces the program exactly).
+program's breakpoints; the experiment file keeps each run's program next to its data.
 Gaussian white noise of std ``noise`` is added to the observable (the force under displacement
 control, the displacement under force control); the drive column is exact.
 """
@@ -57,13 +57,16 @@ def synthesize(experiment, truth, *, noise: float, seed: int = 0, options: MeshO
                times=None) -> Experiment:
     """An Experiment like ``experiment`` whose runs carry synthetic data of ``truth``.
 
-    truth: ModelSpec or Biphasic; noise: sigma of the observable (N, N/mm or mm); times: optional
+    truth: ModelSpec or Biphasic (its effect objects are used as they are, registered or not); noise: sigma of the observable (N, N/mm or mm); times: optional
     list of sample-time arrays per run (default :func:`sample_times`; runs with data keep theirs).
     The returned experiment records ``noise`` (displacement control), so a fit uses the true sigma.
     """
     control = experiment.test.control
-    kin, effects, values, _ = _structure(truth)
-    model = Biphasic(kin, effects, **values)
+    if isinstance(truth, Biphasic):        # may hold effect objects that are not registered
+        model = truth
+    else:
+        kin, effects, values, _ = _structure(truth)
+        model = Biphasic(kin, effects, **values)
     runs = []
     for i, run in enumerate(experiment.runs):
         if times is not None:
@@ -73,7 +76,8 @@ def synthesize(experiment, truth, *, noise: float, seed: int = 0, options: MeshO
         else:
             ts = sample_times(run.history, per_segment)
         disp, force = _drive_and_zero(run.history, ts, control)
-        runs.append(dataclasses.replace(run, data=Measured(ts, disp, force), source=None))
+        runs.append(dataclasses.replace(run, data=Measured(ts, disp, force), source=None,
+                                        from_program=run.data is None or run.from_program))
     skeleton = dataclasses.replace(experiment, runs=tuple(runs))
     from .forward import ForwardModel
     fm = ForwardModel(skeleton, model, options, rtol=rtol)

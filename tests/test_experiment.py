@@ -124,13 +124,31 @@ def test_missing_sections_and_keys(tmp_path):
     assert "missing key 'name'" in str(error(tmp_path, SPECIMEN + TEST + PROGRAM_RUN.replace('name = "ramp 5 s"', "")))
 
 
-def test_run_needs_exactly_one_of_data_and_program(tmp_path):
-    both = PROGRAM_RUN + 'data = "ramp_2s.csv"\n'
-    csv, _ = ramp_csv()
-    e = error(tmp_path, SPECIMEN + TEST + both, {"ramp_2s.csv": csv})
-    assert "exactly one of data or program (both are given)" in str(e) and "ramp 5 s" in e.where
+def test_run_needs_data_or_program(tmp_path):
     e = error(tmp_path, SPECIMEN + TEST + '[[runs]]\nname = "x"\n')
-    assert "exactly one of data or program" in str(e) and "both" not in str(e)
+    assert "a run needs data or program" in str(e) and e.where == "[[runs]] #1 ('x')"
+
+
+def test_run_with_data_and_program_uses_the_program_if_they_agree(tmp_path):
+    csv, (t, d, f) = ramp_csv(t_ramp=5.0, t_end=100.0)
+    both = PROGRAM_RUN.replace('"400 s"', '"95 s"') + 'data = "ramp_2s.csv"\n'
+    exp = load_experiment(write(tmp_path, SPECIMEN + TEST + both, {"ramp_2s.csv": csv}))
+    run = exp.runs[0]
+    assert run.from_program and run.data is not None
+    np.testing.assert_array_equal(run.history.times, [0.0, 5.0, 100.0])
+    back = load_experiment(write_experiment(exp, tmp_path / "out" / "e.toml"))
+    assert back.runs[0].from_program and back.runs[0].history == run.history and back.runs[0].data == run.data
+
+
+@pytest.mark.parametrize("change, needle", [
+    (('"0.15 mm"', '"0.1 mm"'), "the measured displacement in 'ramp_2s.csv' is 0.15 mm at t = 5"),
+    (('"95 s"', '"50 s"'), "run to t = 100 s but the program ends at 55 s"),
+])
+def test_run_whose_data_and_program_disagree_is_an_error(tmp_path, change, needle):
+    csv, _ = ramp_csv(t_ramp=5.0, t_end=100.0)
+    both = PROGRAM_RUN.replace('"400 s"', '"95 s"').replace(*change) + 'data = "ramp_2s.csv"\n'
+    e = error(tmp_path, SPECIMEN + TEST + both, {"ramp_2s.csv": csv})
+    assert needle in str(e) and "data and program disagree" in str(e) and "ramp 5 s" in e.where
 
 
 def test_duplicate_run_names(tmp_path):

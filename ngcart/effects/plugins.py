@@ -70,7 +70,8 @@ def describe(names=None) -> str:
     lines = []
     for n in names:
         cls = REGISTRY[n]
-        origin = "" if cls.__module__.startswith("ngcart.effects") else f"  (from {cls.__module__})"
+        src = getattr(sys.modules.get(cls.__module__), "__file__", None) or cls.__module__
+        origin = "" if cls.__module__.startswith("ngcart.effects") else f"  (from {src})"
         lines.append(f"{n}{origin}{'' if cls.linear else '  [nonlinear]'}")
         if cls.summary():
             lines.append(f"    {cls.summary()}")

@@ -96,7 +96,10 @@ def check_void_ratio(fc):
         what = "tr eps" if small else "J - 1"
         fix = ("use kinematics = \"finite\" in [model] (small strain lets the drained surface compact "
                "without bound when M is large)" if small else
-               "check M and k0 (very large M), or refine the mesh at the drained surfaces")
+               "the load is too fast or too large for this M: the drained surface seals (k -> 0) and "
+               "compacts until its pores close, and the neo-Hookean matrix does not stiffen as they "
+               "do; lower M, the loading rate or the amplitude (in confined compression 2 % over "
+               "100 s stays physical with the paper's M = 38, 10 % in 5 s does not)")
         raise SolverError(
             f"strain_permeability: the pores closed ({what} = {vmin:.3g} <= -e0/(1+e0) = {limit:.3g}, "
             f"void ratio <= 0; k/k0 = {np.exp(fc.model.P['M'].Get() * vmin):.2g}); fix: {fix}")

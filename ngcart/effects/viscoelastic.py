@@ -37,6 +37,10 @@ whose derivative is exactly sum_i h_i^n : delta E (cheaper to linearise than the
 Check (tests/test_effects_viscoelastic.py): a drained test (permeability 1e4 times the base) in
 confined and unconfined compression against the closed-form relaxation of the solid alone,
 F(t) = F_e * [t + sum_i g_i tau_i (1 - exp(-t/tau_i))]/t0 on the ramp (superposed after it).
+
+Source: the seed paper, Sec. 4 (flow-independent viscoelasticity among the missing effects);
+Fung's quasi-linear viscoelasticity; Simo 1987 (Comput Methods Appl Mech Eng 60:153) recursion;
+FEBio FEViscoElasticMaterial; biphasic-poroviscoelastic cartilage: Mak 1986 (J Biomech Eng 108:123).
 """
 from __future__ import annotations
 

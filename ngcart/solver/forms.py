@@ -100,6 +100,7 @@ def add_biphasic_terms(a, fc: FormContext, compiled):
     ``compiled(cf)`` compiles an integrand (``cf.Compile()``, optionally to machine code).
     """
     terms = biphasic_integrands(fc)
+    fc.terms = terms        # kept for the tangent-linear sensitivities (effect hooks run once)
     a += Variation(compiled(terms["energy"]) * dx)
     a += compiled(terms["history"]) * dx
     a += compiled(terms["darcy"]) * dx

@@ -36,6 +36,35 @@ class Timers:
         return {k: round(v, 4) for k, v in self.__dict__.items()}
 
 
+_SOLVER = None
+
+
+#: below this many dofs UMFPACK beats PARDISO (its set-up overhead: 3x slower at 668 dofs)
+PARDISO_MIN_DOFS = 4000
+
+
+def default_solver(ndof: int | None = None) -> str:
+    """The fastest reliable sparse direct solver of this NGSolve build for ``ndof`` unknowns:
+    MKL PARDISO when the ``mkl`` wheel is installed and the problem is large (4.5x faster than
+    UMFPACK at 17k dofs, measured), else UMFPACK.  (``sparsecholesky`` is not used: it returns
+    NaN or wrong answers for these indefinite and non-symmetric matrices.)"""
+    global _SOLVER
+    if ndof is not None and ndof < PARDISO_MIN_DOFS:
+        return "umfpack"
+    if _SOLVER is None:
+        import ngsolve as ngs
+        try:
+            mesh = ngs.Mesh(ngs.unit_square.GenerateMesh(maxh=0.5))
+            fes = ngs.H1(mesh, order=1)
+            u, v = fes.TnT()
+            a = ngs.BilinearForm(u * v * ngs.dx + ngs.grad(u) * ngs.grad(v) * ngs.dx).Assemble()
+            a.mat.Inverse(fes.FreeDofs(), inverse="pardiso")
+            _SOLVER = "pardiso"
+        except Exception:       # no MKL: NGSolve raises when PARDISO is requested
+            _SOLVER = "umfpack"
+    return _SOLVER
+
+
 class Newton:
     """Solve ``problem.a`` (residual form) for ``problem.gf`` on the given free dofs.
 
@@ -43,9 +72,10 @@ class Newton:
     (``scales``: block name -> reference magnitude, e.g. u: platen displacement, p: stress).
     """
 
-    def __init__(self, problem, *, tol: float = 1e-9, maxit: int = 20, solver: str = "umfpack",
+    def __init__(self, problem, *, tol: float = 1e-9, maxit: int = 20, solver: str | None = None,
                  cache_size: int = 8):
-        self.problem, self.tol, self.maxit, self.solver = problem, tol, maxit, solver
+        self.problem, self.tol, self.maxit = problem, tol, maxit
+        self.solver = solver or getattr(problem, "solver", None) or default_solver(problem.ndof)
         self.linear = problem.model.linear
         self._cache: OrderedDict = OrderedDict()
         self.cache_size = cache_size

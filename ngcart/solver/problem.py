@@ -40,7 +40,7 @@ class BiphasicProblem:
     """
 
     def __init__(self, mesh, model, bnd: Boundaries, *, order: int = 2, axisymmetric: bool,
-                 thickness: float, force_factor: float = 1.0, solver: str = "umfpack",
+                 thickness: float, force_factor: float = 1.0, solver: str | None = None,
                  jit: bool = False):
         if order < 1:
             raise ValueError("order k must be >= 1 (Taylor-Hood P(k+1)-P(k))")

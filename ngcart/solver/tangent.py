@@ -23,9 +23,13 @@ from ..kinematics import Kinematics, displacement_gradient
 from .forms import biphasic_integrands
 
 
-def supported(model) -> bool:
-    """True when every effect acts through energy/modulus/permeability hooks only."""
-    return all(type(e).residual is Effect.residual and not hasattr(e, "step_energy")
+def supported(model, fc=None) -> bool:
+    """True when every effect acts through energy/modulus/permeability hooks only (with the form
+    context ``fc`` of a built problem: residual hooks that added no term, e.g. a check run on
+    accept, do not count)."""
+    terms = getattr(fc, "terms", None)
+    return all((type(e).residual is Effect.residual or (terms is not None and not terms["residuals"]))
+               and getattr(type(e), "step_energy", Effect.step_energy) is Effect.step_energy
                for e in model.effects)
 
 
@@ -33,12 +37,12 @@ class TangentLinear:
     """Sensitivities of the solution of ``problem`` to the model parameters ``names``."""
 
     def __init__(self, problem, names):
-        if not supported(problem.model):
+        if not supported(problem.model, problem.fc):
             raise ValueError("tangent-linear sensitivities need effects without internal "
                              "variables; use finite differences")
         self.problem, self.names = problem, tuple(names)
         fc, X = problem.fc, problem.X
-        terms = biphasic_integrands(fc)
+        terms = getattr(fc, "terms", None) or biphasic_integrands(fc)
         self.forms = {}
         for name in self.names:
             P = problem.model.P[name]

@@ -1,0 +1,111 @@
+"""Data with hidden effects: the cases that prove the loop (used by the tests and the study).
+
+Each :class:`HiddenCase` is a small experiment (coarse mesh, short histories), a true model with
+one or more effects, the base model a user would start from, and the noise.  :func:`run_case`
+synthesises the data (true model, tight time tolerance), runs :func:`ngcart.improve.improve` from
+the base model and returns what the tests assert and the study tabulates: the rank and p-value of
+the hidden effect in the first diagnosis, rms/noise before and after, the effects added, and the
+recovery of the true parameters in units of their standard errors.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+from .experiment import Experiment, Run, Specimen, Test
+from .protocol import from_program
+from .setups import MeshOptions
+
+
+def experiment(kind: str, ramps, *, strain: float = 0.05, hold: float = 150.0, thickness: float = 1.0,
+               width: float = 3.0, strains=None) -> Experiment:
+    """Ramp-hold runs (ramp times ``ramps`` in s) to ``strain`` of the thickness (or per-run ``strains``)."""
+    strains = strains or [strain] * len(ramps)
+    runs = tuple(Run(f"ramp {r:g} s to {100 * e:g} %", from_program(
+        [{"ramp": f"{e * thickness} mm", "over": f"{r} s"}, {"hold": f"{hold} s"}], "displacement"))
+        for r, e in zip(ramps, strains))
+    return Experiment(f"{kind} (hidden-effect case)", Specimen("axisymmetric", thickness, width),
+                      Test(kind, "displacement"), runs)
+
+
+@dataclass
+class HiddenCase:
+    name: str
+    experiment: Experiment
+    truth_effects: tuple
+    truth: dict                       # parameter values of the true model (others: defaults)
+    start: dict                       # base-model start values
+    free: tuple = ("E", "k0")
+    noise: float = 0.005              # N
+    seed: int = 1
+    kinematics: str = "small"
+    options: MeshOptions = field(default_factory=lambda: MeshOptions(order=1, layers=6))
+    rtol: float = 1e-3                # time tolerance of the fits (the data use 1e-5)
+    hidden: tuple = ()                # the effects the loop must add (default: truth_effects)
+
+    @property
+    def expected(self) -> tuple:
+        return self.hidden or self.truth_effects
+
+
+CONFINED = experiment("confined-compression", (5.0, 50.0))
+UNCONFINED = experiment("unconfined-compression", (2.0, 20.0), hold=60.0)
+
+CASES = {c.name: c for c in (
+    HiddenCase("strain_permeability (confined)", CONFINED, ("strain_permeability",),
+               dict(E=0.5, k0=0.02, M=3.0), dict(E=0.4, k0=0.03)),
+    HiddenCase("depth_modulus (confined)", CONFINED, ("depth_modulus",),
+               dict(E=0.5, k0=0.02, depth_s=0.5), dict(E=0.4, k0=0.03)),
+    HiddenCase("viscoelastic (confined)", CONFINED, ("viscoelastic",),
+               dict(E=0.5, k0=0.02, g1=1.0, tau1=10.0), dict(E=0.4, k0=0.03)),
+    HiddenCase("fibrils (unconfined)", UNCONFINED, ("fibrils",),
+               dict(E=0.5, k0=0.02, K=3.0), dict(E=0.4, k0=0.03), noise=0.002,
+               options=MeshOptions(order=1)),
+    HiddenCase("strain_permeability + depth_modulus (confined)", CONFINED,
+               ("strain_permeability", "depth_modulus"),
+               dict(E=0.5, k0=0.02, M=3.0, depth_s=0.5), dict(E=0.4, k0=0.03)),
+)}
+
+
+def synthetic(case: HiddenCase, *, seed: int | None = None, truth_model=None):
+    """The case's synthetic experiment (``truth_model``: a Biphasic to use instead of the truth)."""
+    from .model import Biphasic
+    from .synth import synthesize
+    model = truth_model or Biphasic(case.kinematics, case.truth_effects, **case.truth)
+    return synthesize(case.experiment, model, noise=case.noise, seed=case.seed if seed is None else seed,
+                      options=case.options, rtol=1e-5)
+
+
+def base_spec(case: HiddenCase):
+    from .model import catalog
+    from .modelfile import ModelSpec
+    values = {n: p.default for n, p in catalog(()).items()}
+    values.update(case.start)
+    return ModelSpec(case.kinematics, (), values, tuple(case.free))
+
+
+def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
+    """Synthesise, run the loop, and summarise (see the module doc)."""
+    from .improve import improve
+    from .sensitivity import ForwardBank
+    data = synthetic(case, seed=seed)
+    t0 = time.perf_counter()
+    bank = ForwardBank(data, case.options, rtol=case.rtol)
+    imp = improve(data, base_spec(case), bank=bank, log=log)
+    wall = time.perf_counter() - t0
+    first = imp.stages[0].diagnosis
+    ranks = {c.effect: (c.rank, c.p_value) for c in first.candidates}
+    final = imp.final.fit
+    recovery = {}
+    for n, v in case.truth.items():
+        if n in final.values and n in final.free:
+            se = final.stderr.get(n)
+            recovery[n] = {"true": v, "fitted": final.values[n], "stderr": se,
+                           "z": (final.values[n] - v) / se if se else math.inf}
+    return {"case": case.name, "improvement": imp, "ranks": ranks,
+            "rank": {e: ranks.get(e, (None, None))[0] for e in case.expected},
+            "p_value": {e: ranks.get(e, (None, None))[1] for e in case.expected},
+            "before": imp.stages[0].fit.rms_over_noise, "after": final.rms_over_noise,
+            "added": [s.added for s in imp.stages[1:] if s.accepted], "verdict": imp.verdict,
+            "recovery": recovery, "wall_time": wall}

@@ -1,0 +1,214 @@
+"""Command-line subcommands of the measurement loop: fit, diagnose, improve, synth, demo.
+
+Registered in :data:`ngcart.cli.COMMANDS`; each writes JSON, TOML and PNG files into ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def _rtol(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not 0 < v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a relative tolerance in (0, 1)")
+    return v
+
+
+def _layers(text: str) -> int:
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of layers >= 1")
+    return k
+
+
+def _mesh_args(p, rtol: float = 3e-4):
+    from .cli import _length, _order
+    p.add_argument("--maxh", type=_length, default=None, metavar="MM", help="maximum mesh size in mm")
+    p.add_argument("--order", type=_order, default=2, metavar="K", help="polynomial order (default 2)")
+    p.add_argument("--layers", type=_layers, default=None, metavar="N",
+                   help="element layers of a confined-compression column (default 12)")
+    p.add_argument("--rtol", type=_rtol, default=rtol, metavar="TOL",
+                   help=f"relative local error per time step (default {rtol:g})")
+
+
+def _loop_args(p):
+    p.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml")
+    p.add_argument("--model", required=True, type=Path, metavar="MODEL.toml")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR")
+    p.add_argument("--free", default=None, metavar="NAMES",
+                   help="comma-separated parameters to fit (default: the model file's [fit] free, "
+                        "else every non-fixed parameter)")
+    p.add_argument("--noise", default=None, metavar="SIGMA",
+                   help='noise sigma of the observable, e.g. "0.005 N" (default: the experiment '
+                        "file's noise, else estimated from the data)")
+    _mesh_args(p)
+    p.add_argument("--quiet", action="store_true", help="print only the summary")
+
+
+def _options(args):
+    from .setups import MeshOptions
+    return MeshOptions(maxh=args.maxh, order=args.order, layers=args.layers).check()
+
+
+def _inputs(args):
+    """(experiment, model spec, free, noise, bank) from the common arguments."""
+    from .effects import catalog
+    from .experiment import load_experiment
+    from .modelfile import load_model
+    from .sensitivity import ForwardBank
+    from .units import to_internal
+    experiment = load_experiment(args.experiment)
+    spec = load_model(args.model, catalog)
+    free = tuple(n.strip() for n in args.free.split(",") if n.strip()) if args.free else None
+    noise = None
+    if args.noise is not None:
+        dim = experiment.specimen.force_dimension if experiment.test.control == "displacement" else "length"
+        noise = to_internal(args.noise, dim, where="--noise")
+    bank = ForwardBank(experiment, _options(args), rtol=args.rtol)
+    return experiment, spec, free, noise, bank
+
+
+def _log(args):
+    return None if args.quiet else (lambda m: print(f"ngcart: {m}", flush=True))
+
+
+# ----------------------------------------------------------------------------- fit
+
+
+def _add_fit(sub):
+    p = sub.add_parser("fit", help="least-squares fit of the model to all runs at once",
+                       description="Fit MODEL's free parameters to every run of EXPERIMENT; writes "
+                                   "fit.json, fitted_model.toml and fit_<run>.png to DIR.")
+    _loop_args(p)
+    p.set_defaults(func=cmd_fit)
+
+
+def cmd_fit(args) -> int:
+    from .fitting import fit
+    experiment, spec, free, noise, bank = _inputs(args)
+    res = fit(experiment, spec, free, noise=noise, noise_source="--noise" if noise else None,
+              bank=bank, log=_log(args))
+    names = res.write(args.out)
+    print(res.report())
+    print(f"ngcart: wrote {', '.join(names)} to {args.out}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- diagnose
+
+
+def _add_diagnose(sub):
+    p = sub.add_parser("diagnose", help="where the fit fails and which registered effect is missing",
+                       description="Fit MODEL (or take --fitted), then rank every registered effect "
+                                   "the model lacks by a score test; writes diagnosis.json, fit.json "
+                                   "and figures to DIR.")
+    _loop_args(p)
+    p.add_argument("--fitted", type=Path, default=None, metavar="FITTED.toml",
+                   help="a fitted model file (e.g. fitted_model.toml of 'ngcart fit'): no refit")
+    p.set_defaults(func=cmd_diagnose)
+
+
+def cmd_diagnose(args) -> int:
+    from .diagnosis import diagnose
+    from .effects import catalog
+    from .fitting import fit
+    from .modelfile import load_model
+    experiment, spec, free, noise, bank = _inputs(args)
+    if args.fitted is not None:
+        spec = load_model(args.fitted, catalog)
+    res = fit(experiment, spec, free, noise=noise, noise_source="--noise" if noise else None,
+              bank=bank, optimize=args.fitted is None, log=_log(args))
+    dx = diagnose(res, log=_log(args))
+    names = res.write(args.out) + dx.write(args.out)
+    print(dx.report())
+    print(f"ngcart: wrote {', '.join(names)} to {args.out}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- improve
+
+
+def _add_improve(sub):
+    p = sub.add_parser("improve", help="diagnose -> add the best effect -> refit, until only noise is left",
+                       description="Repeat diagnose, add the best effect and refit until the verdict "
+                                   "is noise or unexplained; writes improve.json, final_model.toml, "
+                                   "figures and one folder per stage to DIR.")
+    _loop_args(p)
+    p.add_argument("--max-stages", type=int, default=4, metavar="N", help="most effects to add (4)")
+    p.set_defaults(func=cmd_improve)
+
+
+def cmd_improve(args) -> int:
+    from .improve import improve
+    experiment, spec, free, noise, bank = _inputs(args)
+    imp = improve(experiment, spec, free=free, bank=bank, max_stages=args.max_stages,
+                  fit_kw={"noise": noise, "noise_source": "--noise"} if noise else None, log=_log(args))
+    names = imp.write(args.out)
+    print(imp.report())
+    print(f"ngcart: wrote {', '.join(names)} to {args.out}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- synth
+
+
+def _add_synth(sub):
+    p = sub.add_parser("synth", help="synthetic measurements of a true model (for tests and examples)",
+                       description="Simulate every run of EXPERIMENT with the true MODEL, add Gaussian "
+                                   "noise and write experiment.toml plus one CSV per run to DIR.")
+    p.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml")
+    p.add_argument("--model", required=True, type=Path, metavar="TRUTH.toml")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR")
+    p.add_argument("--noise", required=True, metavar="SIGMA", help='noise sigma, e.g. "0.005 N"')
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--per-segment", type=int, default=40, metavar="N",
+                   help="samples per ramp and per hold (default 40)")
+    _mesh_args(p, rtol=1e-5)
+    p.set_defaults(func=cmd_synth)
+
+
+def cmd_synth(args) -> int:
+    from .effects import catalog
+    from .experiment import load_experiment
+    from .modelfile import load_model, write_model
+    from .synth import synthesize, write_synthetic
+    from .units import to_internal
+    experiment = load_experiment(args.experiment)
+    spec = load_model(args.model, catalog)
+    dim = experiment.specimen.force_dimension if experiment.test.control == "displacement" else "length"
+    noise = to_internal(args.noise, dim, where="--noise")
+    syn = synthesize(experiment, spec, noise=noise, seed=args.seed, options=_options(args),
+                     per_segment=args.per_segment, rtol=args.rtol)
+    path = write_synthetic(syn, args.out)
+    write_model(spec, Path(args.out) / "truth_model.toml", catalog)
+    print(f"ngcart: wrote {path.name}, truth_model.toml and {len(syn.runs)} CSV files to {args.out}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- demo
+
+
+def _add_demo(sub):
+    p = sub.add_parser("demo", help="the loop on a built-in example with a hidden effect",
+                       description="Write a built-in example (synthetic confined-compression data "
+                                   "with a hidden effect, a base model) to DIR/example and run "
+                                   "'improve' on it into DIR/results, printing the error per stage.")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR")
+    p.add_argument("--quick", action="store_true", help="coarse mesh and two runs (about a minute)")
+    p.set_defaults(func=cmd_demo)
+
+
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+    run_demo(args.out, quick=args.quick)
+    return 0
+
+
+COMMANDS = (_add_fit, _add_diagnose, _add_improve, _add_synth, _add_demo)

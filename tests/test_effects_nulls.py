@@ -1,0 +1,60 @@
+"""At its null value every effect reproduces the model without it (every protocol it applies to).
+
+The missing-effect ranking (ngcart.diagnosis) differentiates predictions at the null, so this is
+the contract the library rests on.  Each case runs the model without the effect (adaptive steps),
+then the model with the effect at its null on the *same* time grid (``times=``), and compares the
+force (displacement control) or platen displacement (force control) at every step.
+"""
+from functools import lru_cache
+
+import pytest
+
+from effects_support import AREA, H, Biphasic, ramp_hold, rel_max, run
+from ngcart.effects import REGISTRY
+
+EFFECTS = sorted(n for n in REGISTRY if REGISTRY[n].__module__.startswith("ngcart.effects"))
+KINDS = ("confined-compression", "unconfined-compression")
+
+
+def null_values(name):
+    """The effect's switch parameters at their null; others at their defaults."""
+    return {p.name: p.null for p in REGISTRY[name].params if p.null is not None}
+
+
+def history(control):
+    # 5 % in 1 s then a 2 s hold: the fast transient (where the effects act most) plus the start
+    # of the relaxation; short so that 32 cases stay within ~20 s on coarse P2-P1 meshes
+    if control == "displacement":
+        return ramp_hold(0.05 * H, 1.0, 2.0)
+    return ramp_hold(0.02 * AREA, 1.0, 2.0, "force")          # 0.02 MPa creep
+
+
+@lru_cache(maxsize=None)
+def base_run(kind, control, kinematics):
+    return run(Biphasic(kinematics), history(control), kind, control, rtol=1e-3, layers=6)[1]
+
+
+@pytest.mark.parametrize("kinematics", ["small", "finite"])
+@pytest.mark.parametrize("control", ["displacement", "force"])
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("effect", EFFECTS)
+def test_null_reproduces_model_without_effect(effect, kind, control, kinematics):
+    hist = history(control)
+    ref = base_run(kind, control, kinematics)
+    model = Biphasic(kinematics, [effect], **null_values(effect))
+    _, got = run(model, hist, kind, control, rtol=1e-3, times=ref.time, layers=6)
+    obs = (lambda tr: tr.force) if control == "displacement" else (lambda tr: tr.delta)
+    # identical forms up to terms that are exactly zero at the null; the only difference left is
+    # the Newton path (a nonlinear effect refreshes the Jacobian where the linear base model reuses
+    # it), bounded by the Newton tolerance 1e-9 of the scaled corrections: 1e-8 leaves 10x margin
+    assert rel_max(obs(got), obs(ref)) < 1e-8
+    assert got.time.shape == ref.time.shape
+
+
+def test_every_builtin_effect_has_a_null_and_a_docstring():
+    for name in EFFECTS:
+        cls = REGISTRY[name]
+        assert null_values(name), f"{name} has no parameter with a null value"
+        doc = cls.__doc__ or ""
+        module_doc = __import__(cls.__module__, fromlist=["x"]).__doc__ or ""
+        assert "=" in doc and "Source" in module_doc, f"{name}: equation/source missing"

@@ -2,11 +2,13 @@
 
 The missing-effect ranking (ngcart.diagnosis) differentiates predictions at the null, so this is
 the contract the library rests on.  Each case runs the model without the effect (adaptive steps),
-then the model with the effect at its null on the *same* time grid (``times=``), and compares the
-force (displacement control) or platen displacement (force control) at every step.
+and the model with the effect at its null on the same fixed time grid (``times=``: 12 steps, no
+error control, so both runs take identical steps), and compares the force (displacement control)
+or the platen displacement (force control) at every step.
 """
 from functools import lru_cache
 
+import numpy as np
 import pytest
 
 from effects_support import AREA, H, Biphasic, ramp_hold, rel_max, run
@@ -29,9 +31,12 @@ def history(control):
     return ramp_hold(0.02 * AREA, 1.0, 2.0, "force")          # 0.02 MPa creep
 
 
+GRID = np.array([0.0, 1e-3, 0.01, 0.05, 0.15, 0.3, 0.5, 0.75, 1.0, 1.3, 1.8, 2.4, 3.0])
+
+
 @lru_cache(maxsize=None)
 def base_run(kind, control, kinematics):
-    return run(Biphasic(kinematics), history(control), kind, control, rtol=1e-3, layers=6)[1]
+    return run(Biphasic(kinematics), history(control), kind, control, times=GRID, layers=6)[1]
 
 
 @pytest.mark.parametrize("kinematics", ["small", "finite"])
@@ -42,7 +47,7 @@ def test_null_reproduces_model_without_effect(effect, kind, control, kinematics)
     hist = history(control)
     ref = base_run(kind, control, kinematics)
     model = Biphasic(kinematics, [effect], **null_values(effect))
-    _, got = run(model, hist, kind, control, rtol=1e-3, times=ref.time, layers=6)
+    _, got = run(model, hist, kind, control, times=GRID, layers=6)
     obs = (lambda tr: tr.force) if control == "displacement" else (lambda tr: tr.delta)
     # identical forms up to terms that are exactly zero at the null; the only difference left is
     # the Newton path (a nonlinear effect refreshes the Jacobian where the linear base model reuses

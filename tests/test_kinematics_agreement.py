@@ -68,3 +68,31 @@ def test_newton_tangent_matches_finite_differences():
     fd = (res[0] - res[1]) / (2 * h)
     # central differences: truncation O(h^2 |x|) and round-off ~1e-16/h: 1e-7 relative
     assert np.linalg.norm(jd - fd) <= 1e-7 * np.linalg.norm(fd)
+
+
+def _surface_strain_at_ramp_end(kin):
+    """Confined 10 % ramp in 2 s (the paper's fastest speed) through a porous platen."""
+    import ngsolve as ngs
+    case = CASES["confined-ramp"](eps0=0.1, t0=2.0, hold=20.0)
+    model = Biphasic(kin, E=0.44, nu=0.125, k0=0.02943)
+    prob = build_problem(case.experiment.specimen, case.experiment.test, model,
+                         MeshOptions(order=2))
+    seen = {}
+
+    def at_ramp_end(pr, t):
+        if abs(t - 2.0) < 1e-9:
+            eyy = ngs.Grad(pr.displacement)[1, 1]
+            seen["eyy"] = min(eyy(pr.mesh(0.01, y)) for y in np.linspace(1.3, 1.5, 21))
+
+    tr = integrate(prob, case.experiment.runs[0].history, rtol=1e-3, on_step=at_ramp_end)
+    return seen["eyy"], tr
+
+
+def test_fast_ramp_needs_finite_strain():
+    """10 % in 2 s: the linear theory compacts the drained surface by more than 100 % (u_y,y < -1,
+    meaningless), finite strain stays physical (stretch 1 + u_y,y = J > 0) and converges."""
+    eyy_small, _ = _surface_strain_at_ramp_end("small")
+    eyy_finite, tr = _surface_strain_at_ramp_end("finite")
+    assert eyy_small < -1.0
+    assert -0.9 < eyy_finite < -0.3
+    assert tr.time[-1] == pytest.approx(22.0) and tr.stats["cutbacks"] == 0

@@ -69,12 +69,15 @@ class Newton:
     """Solve ``problem.a`` (residual form) for ``problem.gf`` on the given free dofs.
 
     tol: convergence when every block's max-norm correction is below ``tol`` times its scale
-    (``scales``: block name -> reference magnitude, e.g. u: platen displacement, p: stress).
+    (``scales``: block name -> reference magnitude, e.g. u: platen displacement, p: stress), or
+    when quadratic convergence predicts the next correction 100x below it
+    (``predict_convergence``; off for tests that inspect the full residual sequence).
     """
 
     def __init__(self, problem, *, tol: float = 1e-9, maxit: int = 20, solver: str | None = None,
-                 cache_size: int = 8):
+                 cache_size: int = 8, predict_convergence: bool = True):
         self.problem, self.tol, self.maxit = problem, tol, maxit
+        self.predict_convergence = predict_convergence
         self.solver = solver or getattr(problem, "solver", None) or default_solver(problem.ndof)
         self.linear = problem.model.linear
         self._cache: OrderedDict = OrderedDict()
@@ -165,6 +168,17 @@ class Newton:
                 rep.residuals.append(rnorm)
                 rep.converged = True
                 return rep
+            # quadratic regime: with C = c_k / c_{k-1}^2 the next correction would be C c_k^2; when
+            # that is far below tol the update just made is converged (saves the last
+            # factorisation, the most expensive part of a nonlinear step)
+            if self.predict_convergence and len(rep.corrections) >= 2 and alpha == 1.0 \
+                    and rep.corrections[-2] > 0:
+                contraction = corr / rep.corrections[-2] ** 2
+                if corr < 0.1 * rep.corrections[-2] and contraction * corr ** 2 < 0.01 * self.tol:
+                    rep.residuals.append(rnorm)
+                    rep.converged = True
+                    rep.reason = "quadratic convergence predicted below tolerance"
+                    return rep
             # round-off floor: the correction stopped shrinking within 1000 x tol
             if len(rep.corrections) > 2 and corr < 1e3 * self.tol \
                     and corr > 0.3 * rep.corrections[-2]:

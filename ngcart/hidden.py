@@ -109,3 +109,32 @@ def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
             "before": imp.stages[0].fit.rms_over_noise, "after": final.rms_over_noise,
             "added": [s.added for s in imp.stages[1:] if s.accepted], "verdict": imp.verdict,
             "recovery": recovery, "wall_time": wall}
+
+
+def problems(result: dict, case: HiddenCase, *, alpha: float = 0.01, final_rms: float = 1.3,
+             z_max: float = 3.0) -> list[str]:
+    """What the hidden-effect proof requires, as a list of failures (empty: the case passes).
+
+    The first diagnosis ranks the hidden effects on top (the best one first) with p < alpha, the
+    loop adds all of them (and nothing else), ends at rms/noise <= final_rms with verdict
+    "noise", and every fitted true parameter lies within z_max standard errors of the truth.
+    """
+    out = []
+    expected = case.expected
+    ranks = result["rank"]
+    if sorted(r for r in ranks.values() if r is not None) != list(range(1, len(expected) + 1)):
+        out.append(f"first diagnosis ranks {ranks}, expected the top {len(expected)}")
+    for e, p in result["p_value"].items():
+        if p is None or not p < alpha:
+            out.append(f"{e}: p = {p} is not below {alpha}")
+    if sorted(result["added"]) != sorted(expected):
+        out.append(f"added {result['added']}, expected {list(expected)}")
+    if not result["after"] <= final_rms:
+        out.append(f"final rms/noise {result['after']:.3f} > {final_rms}")
+    if result["verdict"] != "noise":
+        out.append(f"verdict {result['verdict']!r}, expected 'noise'")
+    for n, rec in result["recovery"].items():
+        if not abs(rec["z"]) <= z_max:
+            out.append(f"{n} = {rec['fitted']:.4g} +/- {rec['stderr']} is {rec['z']:.1f} stderr from the truth "
+                       f"{rec['true']:.4g}")
+    return out

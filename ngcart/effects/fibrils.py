@@ -28,6 +28,11 @@ isotropic closed form with E_f = K (instantaneous modulus 3 mu + K/2, equilibriu
 H_A - 2 lam^2/(2 lam + 2 mu + K)); in confined compression the lateral strain is zero and the
 vertical fibres are compressed, so the fibrils contribute nothing.
 
+Numerical note: Taylor-Hood strains overshoot slightly behind a consolidation front that the
+mesh does not resolve (e.g. the first steps of a fast confined ramp), turning a compressive
+fibre strain slightly tensile; tension-only fibres pick that up (in confined compression, 1e-3
+of the force on 8 P2 layers for 5 % in 1 s, 2e-8 on 16 P3 layers for 2 % in 20 s).
+
 The paper's spring stiffness K (3.5 MPa, Table 1) is a spring constant of a discrete element
 network; reading it as the continuum fibre modulus is our interpretation (the only one that is
 mesh independent), so a fitted K is a continuum modulus.

@@ -77,8 +77,10 @@ def _points(mesh, order):
 def min_volumetric_strain(fc, u) -> float:
     """Smallest vol (J - 1 or tr eps) of the displacement GridFunction ``u`` at quadrature points."""
     from ..kinematics import kinematics
-    kin = kinematics(u, axisymmetric=fc.axisymmetric, finite=fc.model.finite)
-    return float(np.min(kin.vol(_points(fc.mesh, 2 * fc.order + 2))))
+    cache = fc.__dict__.setdefault("_vol_cf", {})      # build the coefficient function once
+    if id(u) not in cache:
+        cache[id(u)] = (u, kinematics(u, axisymmetric=fc.axisymmetric, finite=fc.model.finite).vol)
+    return float(np.min(cache[id(u)][1](_points(fc.mesh, 2 * fc.order + 2))))
 
 
 def check_void_ratio(fc):

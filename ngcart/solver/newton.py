@@ -75,13 +75,13 @@ class Newton:
     """
 
     def __init__(self, problem, *, tol: float = 1e-9, maxit: int = 20, solver: str | None = None,
-                 cache_size: int = 8, predict_convergence: bool = True):
+                 cache_size: int | None = None, predict_convergence: bool = True):
         self.problem, self.tol, self.maxit = problem, tol, maxit
         self.predict_convergence = predict_convergence
         self.solver = solver or getattr(problem, "solver", None) or default_solver(problem.ndof)
         self.linear = problem.model.linear
         self._cache: OrderedDict = OrderedDict()
-        self.cache_size = cache_size
+        self.cache_size = cache_size     # None: by memory, see _cache_limit
         self.timers = Timers()
         self.res = problem.gf.vec.CreateVector()
         self.du = problem.gf.vec.CreateVector()
@@ -102,9 +102,18 @@ class Newton:
         if key is not None:
             self._cache[key] = inv
             self._cache.move_to_end(key)
-            while len(self._cache) > self.cache_size:
+            while len(self._cache) > self._cache_limit():
                 self._cache.popitem(last=False)
         return inv
+
+    #: matrix entries (nonzeros, a proxy for factor memory) the factorisation cache may hold
+    CACHE_ENTRIES = 3e7
+
+    def _cache_limit(self) -> int:
+        if self.cache_size is not None:
+            return self.cache_size
+        nze = max(1, self.problem.a.mat.nze)
+        return int(max(4, min(512, self.CACHE_ENTRIES / (10 * nze))))
 
     def jacobian(self, free, key):
         """Factorised tangent; reused from the cache when the problem is linear."""

@@ -81,13 +81,14 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         raise ValueError("order must be 1 (backward Euler) or 2 (BDF2)")
     force_control = control == "force"
     free = problem.free_dofs(force_control)
-    newton = Newton(problem, tol=newton_tol)
+    newton = _newton(problem, newton_tol)
+    fact0, timers0 = newton.total_factorisations, newton.timers.as_dict()
     scales = scales or default_scales(problem, history, control)
     x = problem.gf.vec.FV().NumPy()
     problem.reset()
     if tangent is not None:
         tangent.reset()
-    pblk, ublk = problem.blocks["p"], problem.blocks["u"]
+    pblk = problem.blocks["p"]
     t_end = float(history.t_end)
     bps = [b for b in np.asarray(history.breakpoints, float) if b > 0]
     seg0 = bps[0] if bps else t_end
@@ -194,11 +195,22 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             fac = 1.0
         dt = h * (4.0 if fac >= 4.0 else 2.0 if fac >= 2.0 else 1.0 if fac >= 1.0 else max(0.25, fac))
     wall = time.perf_counter() - wall0
+    timers = {k: round(v - timers0[k], 4) for k, v in newton.timers.as_dict().items()}
     stats = dict(steps=steps, rejected=rejected, cutbacks=cutbacks_total,
-                 newton_iterations=int(np.sum(rec_it)), factorisations=newton.total_factorisations,
-                 dofs=problem.ndof, wall_time=round(wall, 4), timers=newton.timers.as_dict())
+                 newton_iterations=int(np.sum(rec_it)),
+                 factorisations=newton.total_factorisations - fact0,
+                 dofs=problem.ndof, wall_time=round(wall, 4), timers=timers)
     return Trajectory(np.array(rec_t), np.array(rec_d), np.array(rec_f), np.array(rec_ff),
                       np.array(rec_it), stats)
+
+
+def _newton(problem, tol):
+    """The problem's Newton solver, kept between runs so that its factorisation cache (keyed by
+    step coefficients and parameter values) serves every run and every fit evaluation."""
+    cache = problem.__dict__.setdefault("_newton_solvers", {})
+    if tol not in cache:
+        cache[tol] = Newton(problem, tol=tol)
+    return cache[tol]
 
 
 def _check_grid(grid, bps):

@@ -1,0 +1,75 @@
+"""Controls of the loop: no false alarms on data of the base model itself, and honesty when the
+data hold physics that is not in the library.
+
+* Base-model data: the verdict is "noise" (one seed here; 40 seeded repeats in the slow test,
+  which prints the false-positive rate and requires >= 95 % "noise").
+* Strain-stiffening of the solid's compressive modulus (an energy c^3 beta E / 3 with
+  c = <-tr eps>_+, written only here and *not* registered) at two strain amplitudes: no library
+  effect can reproduce the nonlinear equilibrium, so ``improve`` must end on "unexplained" with
+  a systematic residual, and must not accept an effect whose refit leaves rms/noise far above 1.
+"""
+import pytest
+from ngsolve import IfPos
+
+import ngcart.effects  # noqa: F401
+from ngcart.diagnosis import diagnose
+from ngcart.effects import REGISTRY, Effect
+from ngcart.fitting import fit
+from ngcart.hidden import HiddenCase, base_spec, experiment, synthetic
+from ngcart.improve import improve
+from ngcart.model import Biphasic
+from ngcart.parameters import Param
+from ngcart.sensitivity import ForwardBank
+
+BASE = HiddenCase("base model", experiment("confined-compression", (5.0, 50.0)), (), dict(E=0.5, k0=0.02),
+                  dict(E=0.4, k0=0.03))
+
+
+def verdict_on_base_data(seed):
+    data = synthetic(BASE, seed=seed)
+    res = fit(data, base_spec(BASE), bank=ForwardBank(data, BASE.options, rtol=BASE.rtol))
+    return diagnose(res)
+
+
+def test_base_model_data_give_the_verdict_noise():
+    dx = verdict_on_base_data(11)
+    assert dx.verdict == "noise", dx.report()
+    assert 0.8 < dx.fit.rms_over_noise < 1.2
+    assert all(c.p_value > dx.threshold for c in dx.candidates)
+
+
+@pytest.mark.slow
+def test_false_positive_rate_over_40_seeded_repeats():
+    verdicts = [verdict_on_base_data(seed) for seed in range(100, 140)]
+    wrong = [(d.verdict, d.effect, round(d.best.p_value, 5)) for d in verdicts if d.verdict != "noise"]
+    rate = len(wrong) / len(verdicts)
+    print(f"\nfalse-positive rate on base-model data: {len(wrong)}/{len(verdicts)} = {rate:.1%} {wrong}")
+    assert rate <= 0.05
+
+
+class CompressionStiffening(Effect):
+    """Test-only physics: the compressive modulus grows with the volumetric strain
+    (psi += beta E <-tr eps>_+^3 / 3, so the tangent modulus is E (1 + 2 beta |tr eps|))."""
+
+    name = "compression_stiffening (test only)"
+    params = (Param("beta", 20.0, "dimensionless", (0.0, 1e3)),)
+    linear = False
+
+    def energy(self, kin, ctx):
+        c = IfPos(-kin.vol, -kin.vol, 0)
+        return ctx.P["beta"] * ctx.P["E"] / 3 * c ** 3
+
+
+def test_physics_outside_the_library_ends_unexplained():
+    assert CompressionStiffening.name not in REGISTRY
+    case = HiddenCase("stiffening", experiment("confined-compression", (5.0, 20.0), strains=[0.025, 0.075]),
+                      (), dict(E=0.5, k0=0.02), dict(E=0.4, k0=0.03))
+    truth = Biphasic("small", (CompressionStiffening(),), E=0.5, k0=0.02, beta=20.0)
+    data = synthetic(case, truth_model=truth)
+    imp = improve(data, base_spec(case), bank=ForwardBank(data, case.options, rtol=case.rtol))
+    assert imp.verdict == "unexplained", imp.report()
+    assert imp.final.diagnosis.where["systematic"]
+    assert imp.final.fit.rms_over_noise > 2
+    # no accepted library effect leaves the misfit far above the noise
+    assert all(s.fit.rms_over_noise <= imp.far for s in imp.stages[1:] if s.accepted)
+    assert imp.to_dict()["verdict"] == "unexplained" and "lead for a new effect" in imp.explanation

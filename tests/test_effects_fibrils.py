@@ -1,0 +1,130 @@
+"""fibrils: tension-only fibres against the fibril-reinforced (transversely isotropic) closed form.
+
+In unconfined compression of a plug the radial and hoop fibres stay in tension and the vertical
+ones in compression, so the tension-only model is the linear transversely isotropic solid with
+C11 = lam + 2 mu + E_f and E_f = K (psi_f = K/2 <e_a>_+^2 gives sigma_aa = K e_a):
+instantaneous modulus 3 mu + K/2, equilibrium H_A - 2 lam^2/(2 lam + 2 mu + K), and the curve of
+ngcart.analytic.fibril_unconfined_axisymmetric_ramp.  In confined compression the lateral strain
+is zero and the vertical fibres are compressed: no contribution at all.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from effects_support import (AREA, D, E, H, K0, MU, NU, PLUG, STRIP, Biphasic, problem, ramp_hold,
+                             rel_max, run)
+from ngcart import analytic
+from ngcart import reference1d as R
+from ngcart.effects.fibrils import Fibrils, unit_direction
+from ngcart.effects.strain_permeability import _points
+from ngcart.errors import InputError
+from ngcart.kinematics import kinematics
+from ngcart.solver.problem import BiphasicProblem, Boundaries
+from ngcart.solver.stepper import integrate
+
+K = 3.5                    # Table 1 spring stiffness, read as the fibre modulus
+A_R = D / 2                # plug radius
+EPS, T0, HOLD = 0.01, 1.0, 60.0     # 1 % in 1 s (t_g = a^2/(C11 k) = 19 s), hold ~3 t_g
+
+
+def test_unconfined_plug_matches_closed_form_and_fibres_stay_in_tension():
+    model = Biphasic("small", ["fibrils"], K=K)
+    pr = problem(model, "unconfined-compression", order=2)
+    strains = []
+
+    def record(p, t):
+        kin = kinematics(p.displacement, axisymmetric=True, finite=False)
+        pts = _points(p.mesh, 6)
+        strains.append((kin.H[0, 0](pts).min(), kin.H[2, 2](pts).min()))   # e_rr, e_tt
+
+    tr = integrate(pr, ramp_hold(EPS * H, T0, HOLD), rtol=1e-4, on_step=record)
+    ref = analytic.fibril_unconfined_axisymmetric_ramp(tr.time, EPS, T0, A_R, E, NU, K0, K)
+    # whole curve: measured 2.6e-4 of the peak with P3-P2 on the default mesh (maxh = h/4, 34
+    # triangles); P2-P1 gives 9.3e-3 and 2.7e-3 at maxh 0.2: converging; 1e-3 is ~4x the error
+    assert rel_max(tr.force, ref) < 1e-3
+    inst, eq = analytic.fibril_unconfined_moduli(E, NU, K)
+    assert inst == pytest.approx(3 * MU + K / 2, rel=1e-12)
+    # equilibrium (3 t_g into the hold: exp(-3.8*3) ~ 1e-5 left): measured 4.7e-5
+    assert tr.force[-1] / (AREA * EPS) == pytest.approx(eq, rel=5e-4)
+    # the peak enhancement the fibrils are there for: without them the peak is ~5x lower
+    assert tr.force.max() / tr.force[-1] > 4
+    # the closed form's premise: radial and hoop fibres in tension at every quadrature point and
+    # step (measured minimum +1e-8, i.e. never compressive)
+    assert min(s[0] for s in strains) > -1e-10 and min(s[1] for s in strains) > -1e-10
+
+
+def test_undrained_plug_has_instantaneous_modulus_3mu_plus_K_over_2():
+    # the instantaneous modulus without the edge-drainage layer: the same plug with no drained
+    # boundary is exactly incompressible, u_r = r eps/2, so F/(A eps) = 3 mu + K/2 at every time
+    # (the FE space contains the exact solution: agreement to round-off)
+    import geometries
+    mesh = geometries.plug(A_R, H, maxh=H / 3)
+    model = Biphasic("small", ["fibrils"], K=K)
+    pr = BiphasicProblem(mesh, model, Boundaries(fix_x="axis", fix_y="bottom", drained=""),
+                         order=1, axisymmetric=True, thickness=H)
+    tr = integrate(pr, ramp_hold(EPS * H, T0, 2.0), rtol=1e-3)
+    modulus = tr.force[1:] / (AREA * tr.delta[1:] / H)
+    assert modulus == pytest.approx(np.full_like(modulus, 3 * MU + K / 2), rel=1e-8)
+
+
+def test_plane_strain_strip_matches_reference1d():
+    # plane strain: only the x fibres act (the z/hoop family sees zero strain); independent
+    # P1/P0 + exact-modal reference (400 elements) of ngcart.reference1d with Ef = K along x
+    model = Biphasic("small", ["fibrils"], K=K)
+    _, tr = run(model, ramp_hold(EPS * H, T0, HOLD), "unconfined-compression", order=2,
+                specimen=STRIP)
+    ref = R.unconfined_reference(tr.time, EPS, A_R, K0, E=E, nu=NU, Ef=K, t0=T0,
+                                 geometry="plane_strain")
+    assert ref.strain_rr.min() >= 0.0            # the reference's premise (tension throughout)
+    assert rel_max(tr.force, ref.force) < 1e-3   # measured 3.1e-4
+
+
+def test_finite_strain_fibrils_tend_to_the_small_strain_ones():
+    # finite strain (fibre strain = stretch - 1) at 0.1 % strain against small strain on the same
+    # mesh and time grid: they differ by the geometric nonlinearity O(strain) only (the small
+    # strain model is verified against the closed form above)
+    hist = ramp_hold(1e-3 * H, T0, 20.0)
+    _, small = run(Biphasic("small", ["fibrils"], K=K), hist, "unconfined-compression", order=1)
+    _, finite = run(Biphasic("finite", ["fibrils"], K=K), hist, "unconfined-compression", order=1,
+                    times=small.time)
+    ref = analytic.fibril_unconfined_axisymmetric_ramp(small.time, 1e-3, T0, A_R, E, NU, K0, K)
+    diff = rel_max(finite.force, small.force)
+    assert 1e-5 < diff < 5e-3            # measured 1.8e-3: about twice the strain 1e-3
+    assert rel_max(finite.force, ref) < 2e-2      # P2-P1 mesh error 9.3e-3 dominates
+
+
+@pytest.mark.parametrize("kinematics_", ["small", "finite"])
+def test_no_contribution_in_confined_compression(kinematics_):
+    # confined: zero lateral strain and compressive vertical strain, so the fibres never act in
+    # the exact solution.  The Taylor-Hood strain overshoots slightly behind the consolidation
+    # front (max e_yy +4e-5 on 8 P3 layers for 2 % in 20 s, +6e-3 on 8 P2 layers for 5 % in 1 s),
+    # which tension-only fibres pick up: force difference 4e-5 on 8 layers, 2.1e-8 on 16 (and
+    # 1e-3 for the fast ramp on P2): a mesh artefact that vanishes with refinement.
+    hist = ramp_hold(0.02 * H, 20.0, 100.0)
+    _, base = run(Biphasic(kinematics_), hist, rtol=1e-3, order=2, layers=16)
+    _, fib = run(Biphasic(kinematics_, ["fibrils"], K=K), hist, times=base.time, order=2, layers=16)
+    assert rel_max(fib.force, base.force) < 1e-6        # measured 2.1e-8 (both kinematics)
+
+
+def test_directions_option():
+    assert unit_direction("hoop") == (0.0, 0.0, 1.0) == unit_direction("z")
+    assert unit_direction([3, 4]) == pytest.approx((0.6, 0.8, 0.0))
+    with pytest.raises(InputError, match="unknown fibre direction"):
+        Fibrils(directions=["radial", "diagonal"])
+    with pytest.raises(InputError, match="non-empty"):
+        Fibrils(directions=[])
+    assert Fibrils().directions == ("x", "y", "hoop")
+    # vertical fibres only: compressed in unconfined compression, so no effect at all
+    hist = ramp_hold(EPS * H, T0, 5.0)
+    _, base = run(Biphasic("small"), hist, "unconfined-compression", rtol=1e-3)
+    _, vert = run(Biphasic("small", [Fibrils(directions=["y"])], K=K), hist,
+                  "unconfined-compression", times=base.time)
+    assert rel_max(vert.force, base.force) < 1e-8
+    # radial fibres only: stiffer than none, softer than radial + hoop
+    _, rad = run(Biphasic("small", [Fibrils(directions=["x"])], K=K), hist,
+                 "unconfined-compression", times=base.time)
+    _, both = run(Biphasic("small", ["fibrils"], K=K), hist, "unconfined-compression",
+                  times=base.time)
+    i = int(np.argmax(both.force))
+    assert base.force[i] < rad.force[i] < both.force[i]

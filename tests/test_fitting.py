@@ -1,0 +1,107 @@
+"""fit(): recovery, standard errors, outputs, the noise, and robustness to solver failures."""
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import ngcart.effects  # noqa: F401
+from ngcart.effects import catalog
+from ngcart.errors import InputError, SolverError
+from ngcart.fitting import fit
+from ngcart.hidden import HiddenCase, base_spec, experiment, synthetic
+from ngcart.modelfile import load_model
+from ngcart.sensitivity import ForwardBank
+
+CASE = HiddenCase("base", experiment("confined-compression", (5.0, 50.0)), (), dict(E=0.5, k0=0.02),
+                  dict(E=0.4, k0=0.03))
+
+
+@pytest.fixture(scope="module")
+def data():
+    return synthetic(CASE, seed=3)
+
+
+@pytest.fixture(scope="module")
+def result(data):
+    return fit(data, base_spec(CASE), bank=ForwardBank(data, CASE.options, rtol=CASE.rtol))
+
+
+def test_fit_recovers_the_true_parameters_within_their_standard_errors(result):
+    for name, true in CASE.truth.items():
+        assert abs(result.values[name] - true) < 3 * result.stderr[name], result.report()
+        assert 0 < result.stderr[name] < 0.05 * true
+    assert result.sensitivity == "tangent-linear" and result.success
+    assert 0.8 < result.rms_over_noise < 1.2
+    assert result.chi2 == pytest.approx(result.n_points * result.rms_over_noise ** 2)
+    assert result.aic == pytest.approx(result.chi2 + 4) and result.noise == 0.005
+    assert result.correlation.shape == (2, 2) and result.correlation[0, 0] == pytest.approx(1)
+    text = result.report()
+    assert "[[Parameters]]" in text and "C(E, k0)" in text and "Identifiability" in text
+
+
+def test_fit_json_and_fitted_model(result, tmp_path):
+    names = result.write(tmp_path)
+    assert {"fit.json", "fitted_model.toml"} <= set(names) and any(n.startswith("fit_") for n in names)
+    doc = json.loads((tmp_path / "fit.json").read_text())
+    for key in ("parameters", "correlation", "identifiability", "noise", "rms", "rms_over_noise", "chi2",
+                "aic", "bic", "n_points"):
+        assert key in doc, key
+    assert set(doc["parameters"]["E"]) >= {"value", "stderr", "unit", "at_bound"}
+    assert doc["parameters"]["E"]["unit"] == "MPa" and doc["correlation"]["order"] == ["E", "k0"]
+    assert doc["identifiability"]["collinearity_index"] > 1 and doc["identifiability"]["verdict"]
+    assert doc["noise"]["source"] == "from the experiment file's noise"
+    spec = load_model(tmp_path / "fitted_model.toml", catalog)
+    assert spec.parameters["E"] == pytest.approx(result.values["E"], rel=1e-12)
+
+
+def test_noise_is_estimated_when_the_file_has_none(data):
+    quiet = dataclasses.replace(data, noise=None)
+    res = fit(quiet, base_spec(CASE), bank=ForwardBank(quiet, CASE.options, rtol=CASE.rtol), optimize=False)
+    assert "estimated from the data" in res.noise_source
+    assert res.noise == pytest.approx(0.005, rel=0.2)
+
+
+def test_a_solver_failure_makes_the_optimiser_step_back(data, monkeypatch):
+    """The second evaluation (the first trial step) fails: the fit must go on and log it."""
+    bank = ForwardBank(data, CASE.options, rtol=CASE.rtol)
+    fm = bank.get("small", ())
+    real = fm.tangent_jacobian
+    calls = {"n": 0}
+
+    def flaky(values, names, **kw):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise SolverError("Newton did not converge (injected)")
+        return real(values, names, **kw)
+    monkeypatch.setattr(fm, "tangent_jacobian", flaky)
+    res = fit(data, base_spec(CASE), bank=bank)
+    assert any("solver failed" in m and "stepping back" in m for m in res.log)
+    assert abs(res.values["E"] - 0.5) < 3 * res.stderr["E"]
+
+
+def test_the_solver_failing_at_the_start_is_a_clear_error(data, monkeypatch):
+    bank = ForwardBank(data, CASE.options, rtol=CASE.rtol)
+    fm = bank.get("small", ())
+
+    def broken(*a, **k):
+        raise SolverError("Newton did not converge")
+    monkeypatch.setattr(fm, "tangent_jacobian", broken)
+    with pytest.raises(SolverError, match="fails at the starting parameters"):
+        fit(data, base_spec(CASE), bank=bank)
+
+
+def test_fit_needs_data_and_known_parameters(data):
+    with pytest.raises(InputError, match="has no measured data"):
+        fit(CASE.experiment, base_spec(CASE))
+    with pytest.raises(InputError, match="unknown free parameter 'G'"):
+        fit(data, base_spec(CASE), ("E", "G"))
+
+
+def test_fd_and_tangent_fits_agree(data, result):
+    res = fit(data, base_spec(CASE), bank=ForwardBank(data, CASE.options, rtol=CASE.rtol), sensitivity="fd")
+    assert res.sensitivity.startswith("finite differences")
+    for n in ("E", "k0"):
+        assert res.values[n] == pytest.approx(result.values[n], abs=0.1 * result.stderr[n])
+        assert res.stderr[n] == pytest.approx(result.stderr[n], rel=1e-3)
+    assert np.isclose(res.chi2, result.chi2, rtol=1e-3)

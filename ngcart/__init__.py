@@ -2,7 +2,8 @@
 
 The main objects are imported lazily (NGSolve loads only when a solver object is used):
 ``ngcart.Biphasic``, ``ngcart.load_experiment``, ``ngcart.load_model``, ``ngcart.simulate_experiment``,
-``ngcart.ForwardModel``, ``ngcart.MeshOptions``.
+``ngcart.ForwardModel``, ``ngcart.MeshOptions``; the measurement loop ``ngcart.fit``,
+``ngcart.diagnose``, ``ngcart.improve``, ``ngcart.synthesize``, ``ngcart.run_demo``.
 """
 from __future__ import annotations
 
@@ -17,6 +18,15 @@ _LAZY = {
     "simulate_experiment": "ngcart.simulate",
     "ForwardModel": "ngcart.forward",
     "MeshOptions": "ngcart.setups",
+    "fit": "ngcart.fitting",
+    "FitResult": "ngcart.fitting",
+    "diagnose": "ngcart.diagnosis",
+    "Diagnosis": "ngcart.diagnosis",
+    "improve": "ngcart.improve",
+    "Improvement": "ngcart.improve",
+    "synthesize": "ngcart.synth",
+    "write_synthetic": "ngcart.synth",
+    "run_demo": "ngcart.demo",
     "InputError": "ngcart.errors",
     "SolverError": "ngcart.errors",
 }

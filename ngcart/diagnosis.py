@@ -95,6 +95,35 @@ def where(fit, alpha: float = ALPHA) -> dict:
             f"to come (fitted curve): early > {EARLY_END:g}, late > {LATE_END:g}, equilibrium <= {LATE_END:g}"}
 
 
+def _log_chi2_sf(x: float, k: int) -> float:
+    """ln P(chi^2_k > x), also far in the tail (where scipy's logsf underflows to -inf)."""
+    from scipy import special, stats as st
+    v = float(st.chi2.logsf(x, k))
+    if math.isfinite(v):
+        return v
+    if k == 1:
+        return math.log(2) + float(special.log_ndtr(-math.sqrt(x)))
+    s, y = k / 2, x / 2                  # Gamma(s, y) ~ y^(s-1) e^-y (1 + (s-1)/y)
+    return (s - 1) * math.log(y) - y - math.lgamma(s) + math.log1p((s - 1) / y)
+
+
+def log10_p(statistic: float, sides) -> float:
+    """log10 p of a score statistic (see ngcart.stats.score_test), accurate in the far tail."""
+    k = len(sides)
+    if statistic <= 0:
+        return 0.0
+    if not any(sides):
+        return _log_chi2_sf(statistic, k) / math.log(10)
+    terms = [_log_chi2_sf(statistic, k)] + ([_log_chi2_sf(statistic, k - 1)] if k > 1 else [])
+    return float((np.logaddexp.reduce(terms) + math.log(0.5)) / math.log(10))
+
+
+def format_p(p: float, lg: float | None = None) -> str:
+    if p > 0 or lg is None:
+        return f"{p:.2g}"
+    return f"1e{lg:.0f}"
+
+
 @dataclass(eq=False)
 class Candidate:
     """A registered effect the model lacks, scored at its null (see module doc)."""
@@ -120,10 +149,15 @@ class Candidate:
     def feasible(self) -> bool:
         return self.statistic > 0
 
+    @property
+    def log10_p(self) -> float:
+        """log10 of the p-value, also where the p-value itself underflows to 0."""
+        return log10_p(self.statistic, self.sides)
+
     def to_dict(self) -> dict:
         side = {1: "one-sided (>= null)", -1: "one-sided (<= null)", 0: "two-sided"}
         return {"effect": self.effect, "rank": self.rank, "statistic": self.statistic,
-                "p_value": self.p_value, "predicted_rms_over_noise": self.predicted_rms_over_noise,
+                "p_value": self.p_value, "log10_p_value": self.log10_p, "predicted_rms_over_noise": self.predicted_rms_over_noise,
                 "predicted_chi2": self.predicted_chi2, "parameters": list(self.parameters),
                 "null": self.null, "test": ", ".join(side[s] for s in self.sides),
                 "linearised_estimate": self.estimate, "readjusted_fit_parameters": self.adjusted,
@@ -246,7 +280,7 @@ class Diagnosis:
         lines.append(f"[[Candidates]] (significant when p < {self.threshold:.2g})")
         for c in self.candidates:
             est = ", ".join(f"{k} ~ {v:.3g}" for k, v in c.estimate.items())
-            lines.append(f"    {c.rank}. {c.effect:<22} LM = {c.statistic:10.2f}  p = {c.p_value:.2e}  "
+            lines.append(f"    {c.rank}. {c.effect:<22} LM = {c.statistic:10.2f}  p = {format_p(c.p_value, c.log10_p):>8}  "
                          f"predicted rms/noise {c.predicted_rms_over_noise:.3f}  ({est})"
                          + (f"  [{c.error}]" if c.error else ""))
         if not self.candidates:
@@ -297,7 +331,7 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = F
     if best is not None and best.p_value < threshold:
         verdict, effect = "missing-effect", best.effect
         text = (f"adding {best.effect} is predicted to lower rms/noise from {fit.rms_over_noise:.2f} to "
-                f"{best.predicted_rms_over_noise:.2f} (score test p = {best.p_value:.2g})")
+                f"{best.predicted_rms_over_noise:.2f} (score test p = {format_p(best.p_value, best.log10_p)})")
         if best.predicted_rms_over_noise > 1.5:
             text += ("; even so the misfit would stay well above the noise: another effect may be "
                      "missing too, or the misfit is not in the library")

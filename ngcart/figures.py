@@ -68,7 +68,7 @@ def plot_diagnosis(dx, out, top: int = 3) -> list[Path]:
     signatures (the change each effect would make after the fitted parameters re-adjust)."""
     from matplotlib.figure import Figure
 
-    from .diagnosis import PHASES, phase_labels
+    from .diagnosis import PHASES, format_p, phase_labels
     fit = dx.fit
     names = PHASES[fit.experiment.test.control]
     shades = ("#fde2c8", "#dbe9f6", "#e5f2dc", "#eeeeee")
@@ -92,7 +92,7 @@ def plot_diagnosis(dx, out, top: int = 3) -> list[Path]:
                 continue
             if c.feasible:
                 ax.plot(t, c.signature[i] / fit.noise, "-", lw=1.6,
-                        label=f"{c.rank}. {c.effect} (p = {c.p_value:.1e})")
+                        label=f"{c.rank}. {c.effect} (p = {format_p(c.p_value, c.log10_p)})")
             else:
                 ax.plot(t, c.signature_free[i] / fit.noise, "--", lw=1.2,
                         label=f"{c.rank}. {c.effect} (wrong sign: not feasible)")
@@ -122,6 +122,9 @@ def plot_stages(imp, out) -> list[Path]:
         ax.plot(px, [pred[i] for i in px], "s", mfc="none", color="C1", label="predicted by the score test")
     ax.axhline(1.0, color="k", lw=0.8, ls=":", label="noise level")
     ax.set_yscale("log")
+    from matplotlib.ticker import FormatStrFormatter
+    ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+    ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
     ax.set_xticks(x, ["base"] + [f"+ {s.added}" for s in stages[1:]], rotation=15, fontsize="small")
     ax.set_ylabel("rms / noise")
     ax.set_title(f"improve: verdict {imp.verdict}")

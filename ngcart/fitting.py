@@ -235,9 +235,13 @@ class FitResult:
         return names
 
     def refit(self, add=None, *, free=None, start: dict | None = None, **kw) -> "FitResult":
-        """Fit again with the effect ``add`` switched on (its non-fixed parameters freed), started
+        """Fit again with the effect ``add`` (a name, or a diagnosis Candidate whose linearised
+        estimate is then the start) switched on (its non-fixed parameters freed), started
         at the fitted values updated by ``start`` (new parameters default to the effect's
         defaults), reusing the forward models and the noise."""
+        if hasattr(add, "effect") and hasattr(add, "estimate"):    # a diagnosis Candidate
+            start = dict(add.adjusted, **add.estimate, **(start or {}))
+            add = add.effect
         effects = tuple(self.effects) + ((add,) if add else ())
         cat = catalog(effects)
         values = dict(self.values)
@@ -248,8 +252,8 @@ class FitResult:
         free = tuple(free) if free is not None else tuple(self.free) + tuple(
             n for n in new if not cat[n].fixed)
         spec = ModelSpec(self.kinematics, effects, values, free)
-        return fit(self.experiment, spec, free, noise=self.noise, noise_source=self.noise_source,
-                   bank=self.bank, **kw)
+        kw = dict(dict(noise=self.noise, noise_source=self.noise_source, bank=self.bank), **kw)
+        return fit(self.experiment, spec, free, **kw)
 
 
 def _verdict(free, J, corr, stderr, values, at_bound) -> dict:
@@ -313,6 +317,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     1e-4 of itself per step (far below its statistical spread sqrt(2 n)).
     """
     t0 = time.perf_counter()
+    if isinstance(experiment, (ModelSpec, Biphasic)) and not isinstance(model, (ModelSpec, Biphasic)):
+        experiment, model = model, experiment          # fit(model, experiment) reads as well
     check_data(experiment)
     kin, effects, values, spec_free = _structure(model)
     params = catalog(effects)

@@ -95,12 +95,6 @@ def _options(model, effects, *, file) -> dict:
     for key, value in model.items():
         if key in MODEL_KEYS:
             continue
-        if key not in effects:
-            if isinstance(value, dict):
-                raise InputError(f"options for effect {key!r}, which is not in effects", file=file,
-                                 where=f"[model.{key}]", fix=f"add {key!r} to [model] effects or remove "
-                                 f"[model.{key}]")
-            check_keys({key: value}, MODEL_KEYS + tuple(effects), file=file, where="[model]")
         options[key] = dict(expect_table(value, file=file, where=f"[model.{key}]"))
     if options:
         from .effects import make_effect
@@ -120,6 +114,11 @@ def load_model(path, catalog: Catalog | None = None) -> ModelSpec:
     check_keys(doc, ("model", "parameters", "fit"), file=file, where="top level")
     model = expect_table(doc.get("model", {}), file=file, where="[model]")
     effects = _names(model.get("effects", []), "effects", file=file, where="[model] effects")
+    for key, value in model.items():
+        if key not in MODEL_KEYS + effects and isinstance(value, dict):
+            raise InputError(f"options for effect {key!r}, which is not in effects", file=file,
+                             where=f"[model.{key}]", fix=f"add {key!r} to [model] effects or remove "
+                             f"[model.{key}]")
     check_keys(model, MODEL_KEYS + effects, file=file, where="[model]")
     kinematics = choice(model.get("kinematics", "small"), KINEMATICS, file=file, where="[model] kinematics")
     plugins = _plugins(model, path, file=file)

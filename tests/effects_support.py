@@ -41,6 +41,13 @@ def run(model, history, kind="confined-compression", control="displacement", *, 
     return pr, integrate(pr, history, control=control, rtol=rtol, times=times)
 
 
+def quadrature_points(mesh, order=6):
+    """All quadrature points of the mesh (for evaluating a CoefficientFunction at them)."""
+    from ngsolve import ET, VOL, IntegrationRule
+    rules = {ET.TRIG: IntegrationRule(ET.TRIG, order), ET.QUAD: IntegrationRule(ET.QUAD, order)}
+    return mesh.MapToAllElements(rules, VOL)
+
+
 def rel_max(a, b):
     """max |a - b| / max |b| (the whole-curve error measure of these tests)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
@@ -48,4 +55,4 @@ def rel_max(a, b):
 
 
 __all__ = ["AREA", "Biphasic", "D", "E", "H", "HA", "K0", "LAM", "MU", "NU", "PLUG", "STRIP",
-           "problem", "ramp_hold", "rel_max", "run"]
+           "problem", "quadrature_points", "ramp_hold", "rel_max", "run"]

@@ -71,3 +71,25 @@ def test_a_user_effect_takes_part_and_is_named(user_effect, tmp_path):
     res2 = res.refit(add=user_effect, start=best.estimate)
     assert res2.rms_over_noise < 1.3 and res2.aic < res.aic
     assert abs(res2.values["surface_a"] + 0.5) < 3 * res2.stderr["surface_a"]
+
+
+def test_force_control_creep_phases_and_estimated_noise():
+    """Creep (force control): the displacement is fitted, its noise estimated from the data, and
+    the phases are loading, early creep, late creep, equilibrium."""
+    from ngcart.experiment import Experiment, Run, Specimen, Test
+    from ngcart.synth import synthesize
+    runs = (Run("creep", from_program([{"ramp": "0.2 N", "over": "5 s"}, {"hold": "150 s"}], "force")),)
+    exp = Experiment("creep", Specimen("axisymmetric", 1.0, 3.0), Test("confined-compression", "force"), runs)
+    from ngcart.setups import MeshOptions
+    opts = MeshOptions(order=1, layers=6)
+    data = synthesize(exp, Biphasic("small", E=0.5, k0=0.02), noise=2e-4, seed=5, options=opts, per_segment=80)
+    assert data.noise is None                     # a displacement noise is not a force noise
+    case = HiddenCase("creep", exp, (), dict(E=0.5, k0=0.02), dict(E=0.4, k0=0.03))
+    res = fit(data, base_spec(case), bank=ForwardBank(data, opts, rtol=1e-3))
+    assert res.observable == "displacement" and res.unit == "mm"
+    assert "estimated from the data" in res.noise_source and res.noise == pytest.approx(2e-4, rel=0.25)
+    for n in ("E", "k0"):
+        assert abs(res.values[n] - case.truth[n]) < 3 * res.stderr[n]
+    dx = diagnose(res, candidates=["depth_modulus"])
+    assert set(dx.where["runs"][0]["phases"]) == set(PHASES["force"])
+    assert dx.verdict == "noise", dx.report()

@@ -4,13 +4,11 @@ Verification as the paper measured it: the equilibrium local strain through the 
 confined specimen has the prescribed shape eps(x)/eps0 (and E0 is the apparent modulus), and the
 transient force against an independent layered 1D reference (ngcart.reference1d with H_A(z)).
 """
-import math
-
 import ngsolve as ngs
 import numpy as np
 import pytest
 
-from effects_support import AREA, E, H, HA, K0, NU, Biphasic, problem, ramp_hold, rel_max, run
+from effects_support import AREA, E, H, HA, K0, Biphasic, ramp_hold, rel_max, run
 from ngcart import reference1d as R
 from ngcart.cli import main
 from ngcart.effects.depth_modulus import (PAPER_PROFILE, fit_profile, modulus_ratio, plot_profile,
@@ -64,11 +62,11 @@ def equilibrium_strain_shape(kind, **mesh):
 def test_confined_equilibrium_local_strain_reproduces_the_profile():
     x, shape, modulus = equilibrium_strain_shape("confined-compression", order=2, layers=16)
     want = profile(x) / profile_mean(**PAPER_PROFILE)
-    # measured 2.7e-4 of the surface value with P3-P2 on 16 graded layers (3.5e-3 on 8, 2.3e-2
-    # with P2-P1 on 8: converging); 1e-3 leaves ~4x margin
+    # measured 3.2e-4 of the surface value with P3-P2 on 16 graded layers (3.5e-3 on 8, 2.3e-2
+    # with P2-P1 on 8: converging); 1e-3 leaves ~3x margin
     assert rel_max(shape, want) < 1e-3
     # with eps0 = mean of eps(x) and s = 1, E0 is the apparent modulus of the layer: the
-    # equilibrium stress/strain is the homogeneous H_A (measured to 5e-6)
+    # equilibrium stress/strain is the homogeneous H_A (measured to 3e-7)
     assert modulus == pytest.approx(HA, rel=1e-4)
 
 
@@ -109,7 +107,7 @@ def test_fit_profile_recovers_eq4_and_plots(tmp_path):
     x = np.linspace(0, 1, 40)
     e = profile(x) + rng.normal(0, 0.002, x.size)        # 0.2 % strain noise
     fit = fit_profile(*read_profile_csv(write_csv(tmp_path / "s.csv", x, e)))
-    # noise-limited recovery (standard errors ~1-3 % for this design)
+    # noise-limited recovery: measured a = 0.4619, b = 6.556, c = 0.0286, rms 0.0023
     assert fit.a == pytest.approx(0.462, rel=0.05)
     assert fit.b == pytest.approx(6.53, rel=0.08)
     assert fit.c == pytest.approx(0.0284, abs=0.003)

@@ -7,17 +7,14 @@ instantaneous modulus 3 mu + K/2, equilibrium H_A - 2 lam^2/(2 lam + 2 mu + K), 
 ngcart.analytic.fibril_unconfined_axisymmetric_ramp.  In confined compression the lateral strain
 is zero and the vertical fibres are compressed: no contribution at all.
 """
-import math
-
 import numpy as np
 import pytest
 
-from effects_support import (AREA, D, E, H, K0, MU, NU, PLUG, STRIP, Biphasic, problem, ramp_hold,
-                             rel_max, run)
+from effects_support import (AREA, D, E, H, K0, MU, NU, STRIP, Biphasic, problem, quadrature_points,
+                             ramp_hold, rel_max, run)
 from ngcart import analytic
 from ngcart import reference1d as R
 from ngcart.effects.fibrils import Fibrils, unit_direction
-from ngcart.effects.strain_permeability import _points
 from ngcart.errors import InputError
 from ngcart.kinematics import kinematics
 from ngcart.solver.problem import BiphasicProblem, Boundaries
@@ -35,7 +32,7 @@ def test_unconfined_plug_matches_closed_form_and_fibres_stay_in_tension():
 
     def record(p, t):
         kin = kinematics(p.displacement, axisymmetric=True, finite=False)
-        pts = _points(p.mesh, 6)
+        pts = quadrature_points(p.mesh)
         strains.append((kin.H[0, 0](pts).min(), kin.H[2, 2](pts).min()))   # e_rr, e_tt
 
     tr = integrate(pr, ramp_hold(EPS * H, T0, HOLD), rtol=1e-4, on_step=record)
@@ -101,7 +98,7 @@ def test_no_contribution_in_confined_compression(kinematics_):
     # front (max e_yy +4e-5 on 8 P3 layers for 2 % in 20 s, +6e-3 on 8 P2 layers for 5 % in 1 s),
     # which tension-only fibres pick up: force difference 4e-5 on 8 layers, 2.1e-8 on 16 (and
     # 1e-3 for the fast ramp on P2): a mesh artefact that vanishes with refinement.
-    hist = ramp_hold(0.02 * H, 20.0, 100.0)
+    hist = ramp_hold(0.02 * H, 20.0, 30.0)
     _, base = run(Biphasic(kinematics_), hist, rtol=1e-3, order=2, layers=16)
     _, fib = run(Biphasic(kinematics_, ["fibrils"], K=K), hist, times=base.time, order=2, layers=16)
     assert rel_max(fib.force, base.force) < 1e-6        # measured 2.1e-8 (both kinematics)

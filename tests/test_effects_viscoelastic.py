@@ -7,13 +7,11 @@ quasi-linear viscoelastic response to the ramp-hold strain,
 with M_e = H_A (confined) or E (unconfined: every stress component relaxes with the same G(t),
 so the lateral surface stays traction-free with the elastic Poisson ratio).
 """
-import math
-
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from effects_support import AREA, E, H, HA, LAM, MU, NU, Biphasic, problem, ramp_hold, rel_max, run
+from effects_support import AREA, E, H, HA, LAM, MU, Biphasic, problem, ramp_hold, rel_max, run
 from ngcart.solver.stepper import integrate
 
 G = (1.0, 0.5)

@@ -58,42 +58,39 @@ class StrainPermeability(Effect):
         return k * exp(ctx.P["M"] * kin.vol)
 
     def residual(self, fc):
-        fc.on_accept(lambda: check_void_ratio(fc))
+        fc.on_accept(VoidRatioCheck(fc))
         return None
 
 
-def _points(mesh, order):
-    cached = getattr(mesh, "_ngcart_points", None)
-    if cached is None or cached[0] != order:
-        rules = {ET.TRIG: IntegrationRule(ET.TRIG, order), ET.QUAD: IntegrationRule(ET.QUAD, order)}
-        cached = (order, mesh.MapToAllElements(rules, VOL))
-        try:
-            mesh._ngcart_points = cached
-        except AttributeError:       # pybind objects may refuse new attributes
-            pass
-    return cached[1]
-
-
-def min_volumetric_strain(fc, u) -> float:
-    """Smallest vol (J - 1 or tr eps) of the displacement GridFunction ``u`` at quadrature points."""
-    from ..kinematics import kinematics
-    cache = fc.__dict__.setdefault("_vol_cf", {})      # build the coefficient function once
-    if id(u) not in cache:
-        cache[id(u)] = (u, kinematics(u, axisymmetric=fc.axisymmetric, finite=fc.model.finite).vol)
-    return float(np.min(cache[id(u)][1](_points(fc.mesh, 2 * fc.order + 2))))
-
-
-def check_void_ratio(fc):
-    """Raise SolverError if the void ratio of the accepted state is <= 0 at a quadrature point.
+class VoidRatioCheck:
+    """After an accepted step: raise SolverError if the void ratio is <= 0 at a quadrature point.
 
     Uses the device's accepted displacement ``fc.state``; a device that does not provide it is
     checked one step late (on u_{n-1}: a closing pore does not reopen, so the run still stops).
     """
-    e0 = fc.model.P["e0"].Get()
-    u_now = fc.state if getattr(fc, "state", None) is not None else fc.u_hist[0]
-    vmin = min_volumetric_strain(fc, u_now)
-    limit = -e0 / (1 + e0)
-    if vmin <= limit:
+
+    def __init__(self, fc):
+        from ..kinematics import kinematics
+        self.fc = fc
+        u = fc.state if getattr(fc, "state", None) is not None else fc.u_hist[0]
+        self.vol = kinematics(u, axisymmetric=fc.axisymmetric, finite=fc.model.finite).vol
+        self._points = None
+
+    def min_vol(self) -> float:
+        """Smallest vol (J - 1 or tr eps) at the quadrature points of every element."""
+        if self._points is None:
+            order = 2 * self.fc.order + 2
+            rules = {ET.TRIG: IntegrationRule(ET.TRIG, order), ET.QUAD: IntegrationRule(ET.QUAD, order)}
+            self._points = self.fc.mesh.MapToAllElements(rules, VOL)
+        return float(np.min(self.vol(self._points)))
+
+    def __call__(self):
+        fc = self.fc
+        e0 = fc.model.P["e0"].Get()
+        vmin = self.min_vol()
+        limit = -e0 / (1 + e0)
+        if vmin > limit:
+            return
         small = not fc.model.finite
         what = "tr eps" if small else "J - 1"
         fix = ("use kinematics = \"finite\" in [model] (small strain lets the drained surface compact "

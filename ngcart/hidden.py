@@ -61,11 +61,48 @@ CASES = {c.name: c for c in (
                dict(E=0.5, k0=0.02, g1=1.0, tau1=10.0), dict(E=0.4, k0=0.03)),
     HiddenCase("fibrils (unconfined)", UNCONFINED, ("fibrils",),
                dict(E=0.5, k0=0.02, K=3.0), dict(E=0.4, k0=0.03), noise=0.002,
-               options=MeshOptions(order=1)),
+               options=MeshOptions(order=1, maxh=0.5)),
     HiddenCase("strain_permeability + depth_modulus (confined)", CONFINED,
                ("strain_permeability", "depth_modulus"),
                dict(E=0.5, k0=0.02, M=3.0, depth_s=0.5), dict(E=0.4, k0=0.03)),
 )}
+
+
+#: study-only cases: harder ones that show the limits (not required to pass)
+EXTRA_CASES = {c.name: c for c in (
+    # weaker fibrils: intrinsic viscoelasticity mimics them at these two speeds; the score test
+    # ranks viscoelastic first and the refits decide (by AIC)
+    HiddenCase("fibrils weak, K = 1 MPa (unconfined)", UNCONFINED, ("fibrils",),
+               dict(E=0.5, k0=0.02, K=1.0), dict(E=0.4, k0=0.03), noise=0.002,
+               options=MeshOptions(order=1, maxh=0.5)),
+)}
+
+
+def indentation_experiment(ramps=(2.0, 5.0, 10.0), *, depth: float = 0.15, hold: float = 60.0) -> Experiment:
+    """The paper's indentation: a 1.5 mm x 10 mm plane-strain strip, a 5 mm radius cylinder pressed
+    to 10 % of the thickness at 5, 2 and 1 %/s (ramps of 2, 5, 10 s), then held."""
+    runs = tuple(Run(f"indent {r:g} s", from_program(
+        [{"ramp": f"{depth} mm", "over": f"{r} s"}, {"hold": f"{hold} s"}], "displacement")) for r in ramps)
+    return Experiment("indentation (hidden-effect case)",
+                      Specimen("plane-strain", 1.5, 10.0, {"indenter_radius": 5.0}),
+                      Test("indentation", "displacement"), runs)
+
+
+def indentation_available() -> bool:
+    from . import setups
+    return "indentation" in getattr(setups, "KINDS", ())
+
+
+INDENTATION_CASES = {c.name: c for c in (
+    HiddenCase("fibrils (indentation, 3 speeds)", indentation_experiment(), ("fibrils",),
+               dict(E=0.5, k0=0.02, K=1.0), dict(E=0.4, k0=0.03), noise=0.002,
+               options=MeshOptions(order=1)),
+    HiddenCase("strain_permeability (indentation, 3 speeds)", indentation_experiment(),
+               ("strain_permeability",), dict(E=0.5, k0=0.02, M=3.0), dict(E=0.4, k0=0.03), noise=0.002,
+               options=MeshOptions(order=1)),
+)}
+if indentation_available():
+    CASES.update(INDENTATION_CASES)
 
 
 def synthetic(case: HiddenCase, *, seed: int | None = None, truth_model=None):

@@ -3,9 +3,12 @@
     imp = improve(experiment, model)      # model: ModelSpec or Biphasic (the base model)
     print(imp.report());  imp.write(out)  # improve.json, final_model.toml, figures
 
-Stage 0 fits the given model.  Each further stage takes the significant candidates of the last
-diagnosis in rank order and refits with the first one that lowers AIC (at most ``max_tries``
-tried; the added effect starts at the score test's linearised estimate).  The loop stops when the
+Stage 0 fits the given model.  Each further stage refits with the best significant candidate of
+the last diagnosis and with every other significant one whose predicted chi^2 drop is at least
+half the best's (the score test ranks by a linearisation; close contenders are decided by the
+refit), going down the ranking while none lowers AIC (at most ``max_tries`` refits; an added
+effect starts at the score test's linearised estimate).  The lowest AIC wins; alternatives
+within 10 in AIC are reported as not separated by the data.  The loop stops when the
 verdict is "noise" or "unexplained", when no candidate lowers AIC, or after ``max_stages``.
 
 Acceptance: an added effect is kept only if its stage, or a later one, brings rms/noise to at
@@ -24,6 +27,10 @@ from .diagnosis import ALPHA, diagnose
 from .fitting import fit as _fit
 
 FAR = 2.0
+#: a candidate whose predicted chi^2 drop is at least this fraction of the best one's is refitted too
+COMPETITIVE = 0.5
+#: alternatives closer than this in AIC are reported as not separated by the data (Burnham & Anderson)
+AMBIGUOUS_AIC = 10.0
 
 
 @dataclass(eq=False)
@@ -34,6 +41,12 @@ class Stage:
     predicted: float | None = None     # rms/noise predicted by the previous diagnosis
     p_value: float | None = None
     accepted: bool = True
+    alternatives: list = field(default_factory=list)   # other refits that also lowered AIC
+
+    @property
+    def ambiguous(self) -> list:
+        """Alternatives within AMBIGUOUS_AIC of the chosen effect: the data do not separate them."""
+        return [a for a in self.alternatives if a["delta_aic"] < AMBIGUOUS_AIC]
 
     @property
     def effects(self) -> list:
@@ -45,6 +58,7 @@ class Stage:
                 "rms_over_noise": f.rms_over_noise, "predicted_rms_over_noise": self.predicted,
                 "p_value": self.p_value, "chi2": f.chi2, "aic": f.aic, "bic": f.bic,
                 "n_free": len(f.free), "parameters": f.parameters_dict(),
+                "alternatives": self.alternatives, "ambiguous_with": [a["effect"] for a in self.ambiguous],
                 "verdict": self.diagnosis.verdict, "effect": self.diagnosis.effect,
                 "candidates": [{"effect": c.effect, "p_value": c.p_value,
                                 "predicted_rms_over_noise": c.predicted_rms_over_noise}
@@ -81,7 +95,9 @@ class Improvement:
             pred = f" (predicted {s.predicted:.2f})" if s.predicted is not None else ""
             lines.append(f"    {i}. {'+ ' + s.added if s.added else 'base':<24} rms/noise = "
                          f"{s.fit.rms_over_noise:7.3f}{pred}  AIC = {s.fit.aic:10.1f}  "
-                         f"verdict {s.diagnosis.verdict}" + ("" if s.accepted else "  [not accepted]"))
+                         f"verdict {s.diagnosis.verdict}" + ("" if s.accepted else "  [not accepted]")
+                         + (f"  [about as good: {', '.join(a['effect'] for a in s.ambiguous)}]"
+                            if s.ambiguous else ""))
         for t in self.tried:
             lines.append(f"    tried + {t['effect']}: AIC {t['aic']:.1f} not lower -> not added")
         lines.append(f"[[Final]] effects {list(self.final.fit.effects) or 'none'}: verdict {self.verdict}")
@@ -157,26 +173,37 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
         if len(stages) > max_stages:
             stop = "max-stages"
             break
-        new = None
-        for cand in cur.diagnosis.significant[:max_tries]:
-            start = dict(cand.estimate)
+        sig = cur.diagnosis.significant[:max_tries]
+        # refit the best candidate, and those whose predicted chi^2 drop is competitive with it
+        contenders = [c for c in sig if c.statistic >= COMPETITIVE * sig[0].statistic] if sig else []
+        results = []
+        for cand in sig:
+            if cand not in contenders and any(f.aic < cur.fit.aic for _, f in results):
+                break                       # a contender already improved: no need to go on
             free_new = free_for(cur.fit, cand)
             note(f"refit with + {cand.effect} (predicted rms/noise {cand.predicted_rms_over_noise:.3f}, "
                  f"start {', '.join(f'{k}={v:.3g}' for k, v in cand.estimate.items())}, free {', '.join(free_new)})")
-            f2 = cur.fit.refit(add=cand.effect, start=start, free=free_new, alternatives=[cand.adjusted],
-                               **fit_kw)
-            if f2.aic < cur.fit.aic:
-                new = (cand, f2)
-                break
-            tried.append({"stage": len(stages), "effect": cand.effect, "aic": f2.aic,
-                          "rms_over_noise": f2.rms_over_noise})
-            note(f"  + {cand.effect}: AIC {f2.aic:.1f} is not below {cur.fit.aic:.1f}: not added")
-        if new is None:
+            f2 = cur.fit.refit(add=cand.effect, start=dict(cand.estimate), free=free_new,
+                               alternatives=[cand.adjusted], **fit_kw)
+            results.append((cand, f2))
+            if f2.aic >= cur.fit.aic:
+                tried.append({"stage": len(stages), "effect": cand.effect, "aic": f2.aic,
+                              "rms_over_noise": f2.rms_over_noise})
+                note(f"  + {cand.effect}: AIC {f2.aic:.1f} is not below {cur.fit.aic:.1f}: not added")
+        improving = sorted(((c, f) for c, f in results if f.aic < cur.fit.aic), key=lambda cf: cf[1].aic)
+        if not improving:
             stop = "no-improvement"
             break
+        new = improving[0]
+        others = [{"effect": c.effect, "aic": f.aic, "delta_aic": f.aic - new[1].aic,
+                   "rms_over_noise": f.rms_over_noise} for c, f in improving[1:]]
+        for o in others:
+            note(f"  + {o['effect']} also lowers AIC (rms/noise {o['rms_over_noise']:.3f}, "
+                 f"AIC {o['aic']:.1f}, {o['delta_aic']:+.1f} vs the chosen one)")
         cand, f2 = new
         d2 = diagnose(f2, candidates=candidates, alpha=alpha)
-        stages.append(Stage(f2, d2, cand.effect, cand.predicted_rms_over_noise, cand.p_value))
+        stages.append(Stage(f2, d2, cand.effect, cand.predicted_rms_over_noise, cand.p_value,
+                            alternatives=others))
         note(f"stage {len(stages) - 1} (+ {cand.effect}): rms/noise = {f2.rms_over_noise:.3f} "
              f"(predicted {cand.predicted_rms_over_noise:.3f}), AIC = {f2.aic:.1f}, verdict {d2.verdict}"
              + (f" ({d2.effect})" if d2.effect else ""))
@@ -207,6 +234,12 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
     else:
         verdict = final.diagnosis.verdict
         text = f"stopped after {max_stages} added effects; " + final.diagnosis.explanation
+    for i, s in enumerate(stages[: keep + 1]):
+        if s.ambiguous:
+            alt = ", ".join(f"{a['effect']} (AIC {a['delta_aic']:+.1f})" for a in s.ambiguous)
+            text += (f". Caution: at stage {i}, {alt} explains the data about as well as {s.added}; "
+                     "these data do not separate them (a run that does, e.g. other speeds, strains or "
+                     "test kinds, would)")
     note(f"final: {list(final.fit.effects) or 'base'}, rms/noise = {final.fit.rms_over_noise:.3f}, "
          f"verdict {verdict}")
     return Improvement(stages, final, verdict, text, tried, far, time.perf_counter() - t0, messages)

@@ -12,8 +12,9 @@ import ngsolve as ngs
 from ngsolve import InnerProduct, Trace, log
 
 from .effects import Effect, ModelContext, make_effect
+from .effects.base import catalog as effects_catalog
 from .errors import InputError
-from .parameters import BASE_PARAMS, Param
+from .parameters import Param
 
 
 def lame(E, nu):
@@ -120,12 +121,4 @@ class Biphasic:
 
 def catalog(effects=()) -> dict[str, Param]:
     """Every parameter of the base model plus the given effects (names must be unique)."""
-    out = dict(BASE_PARAMS)
-    for e in effects:
-        e = e if isinstance(e, Effect) else make_effect(e)
-        for prm in e.params:
-            if prm.name in out:
-                raise InputError(f"parameter name '{prm.name}' of effect '{e.name}' is already used",
-                                 fix="give every effect parameter a unique name")
-            out[prm.name] = prm
-    return out
+    return effects_catalog(effects)

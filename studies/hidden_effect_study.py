@@ -4,7 +4,7 @@ For each case: synthetic data of a true model with hidden effect(s) (noise 5 mN 
 mesh, time tolerance 1e-5), the loop run from the base model, and a table row with the rank and
 p-value of the hidden effect(s) in the first diagnosis, rms/noise before and after, the effects
 added, the recovery of the true parameters (largest |fitted - true| / stderr) and the wall time.
-With --seeds N every case is repeated over N noise seeds (pass rate).  --controls adds the
+EXTRA_CASES (harder, study only) follow the required ones.  With --seeds N every case is repeated over N noise seeds (pass rate).  --controls adds the
 false-positive rate of the verdict on base-model data over --control-seeds seeds.
 
     python studies/hidden_effect_study.py [--seeds 1] [--controls] [--control-seeds 40] [--json out.json]
@@ -16,7 +16,7 @@ import json
 import time
 
 import ngcart.effects  # noqa: F401
-from ngcart.hidden import CASES, problems, run_case
+from ngcart.hidden import CASES, EXTRA_CASES, problems, run_case
 
 
 def row(r, case):
@@ -40,7 +40,7 @@ def main():
           "max abs z (param) | wall | passes |")
     print("|---|---|---|---|---|---|---|---|")
     out = []
-    for case in CASES.values():
+    for case in list(CASES.values()) + list(EXTRA_CASES.values()):
         for k in range(args.seeds):
             r = run_case(case, seed=case.seed + k)
             print(row(r, case), flush=True)

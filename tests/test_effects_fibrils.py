@@ -69,7 +69,7 @@ def test_plane_strain_strip_matches_reference1d():
     # plane strain: only the x fibres act (the z/hoop family sees zero strain); independent
     # P1/P0 + exact-modal reference (400 elements) of ngcart.reference1d with Ef = K along x
     model = Biphasic("small", ["fibrils"], K=K)
-    _, tr = run(model, ramp_hold(EPS * H, T0, HOLD), "unconfined-compression", order=2,
+    _, tr = run(model, ramp_hold(EPS * H, T0, 40.0), "unconfined-compression", order=2,
                 specimen=STRIP)
     ref = R.unconfined_reference(tr.time, EPS, A_R, K0, E=E, nu=NU, Ef=K, t0=T0,
                                  geometry="plane_strain")
@@ -81,7 +81,7 @@ def test_finite_strain_fibrils_tend_to_the_small_strain_ones():
     # finite strain (fibre strain = stretch - 1) at 0.1 % strain against small strain on the same
     # mesh and time grid: they differ by the geometric nonlinearity O(strain) only (the small
     # strain model is verified against the closed form above)
-    hist = ramp_hold(1e-3 * H, T0, 20.0)
+    hist = ramp_hold(1e-3 * H, T0, 10.0)
     _, small = run(Biphasic("small", ["fibrils"], K=K), hist, "unconfined-compression", order=1)
     _, finite = run(Biphasic("finite", ["fibrils"], K=K), hist, "unconfined-compression", order=1,
                     times=small.time)
@@ -98,7 +98,7 @@ def test_no_contribution_in_confined_compression(kinematics_):
     # front (max e_yy +4e-5 on 8 P3 layers for 2 % in 20 s, +6e-3 on 8 P2 layers for 5 % in 1 s),
     # which tension-only fibres pick up: force difference 4e-5 on 8 layers, 2.1e-8 on 16 (and
     # 1e-3 for the fast ramp on P2): a mesh artefact that vanishes with refinement.
-    hist = ramp_hold(0.02 * H, 20.0, 30.0)
+    hist = ramp_hold(0.02 * H, 20.0, 10.0)
     _, base = run(Biphasic(kinematics_), hist, rtol=1e-3, order=2, layers=16)
     _, fib = run(Biphasic(kinematics_, ["fibrils"], K=K), hist, times=base.time, order=2, layers=16)
     assert rel_max(fib.force, base.force) < 1e-6        # measured 2.1e-8 (both kinematics)

@@ -15,33 +15,38 @@ every step.  With the current position of a surface point  x = X + u  the normal
     g(u, d) = |x - c| - R,     n = (x - c)/|x - c|
 and the contact traction on the tissue is lam n, lam >= 0 (frictionless by construction).
 
-``contact="lagrange"`` (default): augmented Lagrangian in the Alart-Curnier form, solved
-monolithically by semi-smooth Newton.  lam lives in H1(top) of the displacement's order and
-the conditions are collocated at the Gauss-Lobatto points of every surface segment (the same
-rule integrates the contact virtual work):
-    - int lam (n.v + n_y e) dA - F e                           (u and depth equations)
-    + int [lam/c - max(0, lam/c - g)] mu dA = 0                (<=> lam >= 0, g >= 0, lam g = 0)
-so the solution satisfies the contact conditions exactly at those points and does not depend
-on the augmentation parameter c = beta E / h_c (beta = ``penalty_factor``, default 100); c
-only shapes the Newton path.  The active set {lam - c g > 0} is the contact state.
+``contact="lagrange"`` (default): augmented Lagrangian in the Alart-Curnier form.  lam lives
+in H1(top) of the displacement's order and the conditions are collocated at the Gauss-Lobatto
+points of every surface segment (the same rule integrates the contact virtual work):
+    - int lam (n.v + n_y e) dA - F e                                 (u and depth equations)
+    + int [lam/c - (lam/c - g) chi] mu dA = 0,  chi = [lam - c g > 0]  (contact conditions)
+i.e. g = 0 where chi = 1 (active) and lam = 0 elsewhere, and the solution satisfies lam >= 0,
+g >= 0, lam g = 0 at those points; it does not depend on c = beta E / h_c (beta =
+``penalty_factor``, default 100), which only steers the active-set updates.  The system is
+solved by semi-smooth Newton written as a primal-dual active-set loop
+(:class:`ActiveSetNewton`): chi (and the seal, below) are frozen during an inner Newton solve,
+which is then smooth and converges quadratically from the predictor; chi is re-evaluated from
+the converged state and the solve repeated until it no longer changes (usually 0-1 updates).
+A node that sits exactly at the switch (lam ~ 0 and g ~ 0) is accepted when its violation is
+below ``contact_tol`` x its scale.
 
 ``contact="penalty"``: the stationarity of  int eps/2 <-g>_+^2 dA - F d  (Gauss points with
 ``contact_bonus_order`` extra orders), contact pressure eps <-g>_+, eps = beta E / h_c: the
-penetration p_c/eps ~ h_c p_c/(beta E) is ~1e-3 of the depth.  Kept for comparison: its
-Newton iterations are many more (the active set changes one Gauss point at a time).
+penetration p_c/eps ~ h_c p_c/(beta E) is ~1e-3 of the depth.  The active set is implicit
+(IfPos on the iterate, plain Newton with line search).  Kept for comparison: it needs several
+times more Newton iterations (the active set changes one Gauss point at a time).
 
 The d-equation makes the vertical contact force  int lam (-n_y) dA  equal the load F under force
 control; under displacement control d is prescribed and that integral is the reaction force.
-NGSolve's exact linearisation of the IfPos terms is the semi-smooth Newton tangent.
 
 Drainage (the paper's FLOW subroutine): every free surface (top, left, right) has the
 seepage condition  Q.n = c_s p  (outflow per reference area), i.e. the residual
     - theta int c_s p q dA
 with c_s = ``seepage`` (1 mm^3/(N s) by default) except where the indenter touches, where
-c_s = 0 (sealed).  The switch is the contact indicator (active set) itself, evaluated either
-implicitly at the current Newton iterate (``seal="implicit"``, default: the sealed set is
-exactly the contact set of the converged step) or from the predicted state at the start of
-the step (``seal="predicted"``: fixed during Newton, lagging by the predictor error).
+c_s = 0 (sealed).  The switch is the contact indicator chi itself (``seal="implicit"``,
+default): the sealed set is the contact set of the converged step (with the active-set loop
+it is updated together with chi).  ``seal="predicted"`` freezes it at the predicted state of
+the step instead (the contact set extrapolated from the previous steps).
 
 Observables: force (vertical contact force, N/mm, compression positive), delta (= d),
 fluid_force (pore-pressure share W_p of the contact load: int_contact p (cof F N)_y dA),
@@ -50,6 +55,7 @@ contact_edges() (left/right end of the contact zone in current coordinates).
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import ngsolve as ngs
@@ -60,6 +66,7 @@ from ngsolve import (BND, CF, SEGM, BilinearForm, BoundaryFromVolumeCF, Det, Gri
 from ..kinematics import displacement_gradient
 from ..slide import STATIONARY, SlidePath
 from .forms import FormContext, add_biphasic_terms
+from .newton import Newton, NewtonReport
 
 #: default beta in c (or eps) = beta E / h_c
 PENALTY_FACTOR = 100.0
@@ -67,20 +74,27 @@ PENALTY_FACTOR = 100.0
 SEEPAGE = 1.0
 #: while sliding, a step moves the indenter by at most this many surface elements (max_step)
 SLIDE_CFL = 1.0
+#: accepted violation of the contact conditions at a node sitting at the switch (relative)
+CONTACT_TOL = 1e-5
 CONTACTS = ("lagrange", "penalty")
 
 
-def lobatto_rule(m: int) -> IntegrationRule:
-    """Gauss-Lobatto rule with m + 1 points on the reference segment [0, 1] (exact to 2m - 1)."""
+def lobatto_points(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Lobatto points and weights (m + 1 of them) on [0, 1], exact to degree 2m - 1."""
     from numpy.polynomial import legendre as L
     if m < 1:
         raise ValueError("m >= 1")
     c = np.zeros(m + 1)
     c[m] = 1.0
     inner = np.sort(L.legroots(L.legder(c))) if m > 1 else np.array([])
-    xs = np.concatenate(([-1.0], inner, [1.0]))
-    w = 2.0 / (m * (m + 1) * L.legval(xs, c) ** 2)
-    return IntegrationRule(points=[((t + 1) / 2,) for t in xs], weights=list(w / 2))
+    t = np.concatenate(([-1.0], inner, [1.0]))
+    w = 2.0 / (m * (m + 1) * L.legval(t, c) ** 2)
+    return (t + 1) / 2, w / 2
+
+
+def lobatto_rule(m: int) -> IntegrationRule:
+    s, w = lobatto_points(m)
+    return IntegrationRule(points=[(float(a),) for a in s], weights=[float(b) for b in w])
 
 
 class IndentationProblem:
@@ -96,9 +110,9 @@ class IndentationProblem:
                  contact: str = "lagrange", seepage: float = SEEPAGE,
                  penalty_factor: float = PENALTY_FACTOR, h_contact: float | None = None,
                  path: SlidePath | None = None, seal: str = "implicit", force_factor: float = 1.0,
-                 solver: str = "umfpack", jit: bool = False, contact_bonus_order: int = 4,
-                 slide_cfl: float = SLIDE_CFL, top: str = "top", sides: str = "left|right",
-                 bottom: str = "bottom", multiplier_order: int | None = None):
+                 solver: str | None = None, jit: bool = False, contact_bonus_order: int = 4,
+                 slide_cfl: float = SLIDE_CFL, contact_tol: float = CONTACT_TOL,
+                 top: str = "top", sides: str = "left|right", bottom: str = "bottom"):
         if order < 1:
             raise ValueError("order k must be >= 1 (Taylor-Hood P(k+1)-P(k))")
         if seal not in ("implicit", "predicted"):
@@ -110,23 +124,24 @@ class IndentationProblem:
         self.radius, self.seal, self.solver, self.jit = float(radius), seal, solver, jit
         self.top, self.sides = top, sides
         self.penalty_factor = float(penalty_factor)
-        self.slide_cfl = slide_cfl
+        self.slide_cfl, self.contact_tol = slide_cfl, contact_tol
         self.bonus = contact_bonus_order
         self.h_contact = float(h_contact) if h_contact else _smallest_segment(mesh, top)
         self.path = path or STATIONARY
-        self.lam_order = multiplier_order or order + 1
         V = VectorH1(mesh, order=order + 1, dirichlet=bottom)
         Q = H1(mesh, order=order)
-        N = NumberSpace(mesh)
+        # the depth on the top only: a global dof on every element would make its row dense
+        N = NumberSpace(mesh, definedon=mesh.Boundaries(top))
         spaces = [V, Q]
         if contact == "lagrange":
-            spaces.append(H1(mesh, order=self.lam_order, definedon=mesh.Boundaries(top)))
+            spaces.append(H1(mesh, order=order + 1, definedon=mesh.Boundaries(top)))
         spaces.append(N)
         self.X = ngs.FESpace(spaces)
         self.V = V
         self.gf = GridFunction(self.X)
         self.u_hist = (GridFunction(V), GridFunction(V))
-        self.state_seal = GridFunction(self.X)   # predicted state for seal="predicted"
+        self.state_act = GridFunction(self.X)    # state that defines the frozen active set
+        self.state_seal = GridFunction(self.X)   # ... and the sealed set (seal="predicted")
         self.load = Parameter(0.0)             # indenter force of the computational domain (N/mm)
         self.xc = Parameter(self.path(0.0))    # indenter centre x (mm)
         self.c_free = Parameter(float(seepage))
@@ -138,6 +153,8 @@ class IndentationProblem:
         self.delta_dof = int(offs[-2])
         self.top_length = ngs.Integrate(CF(1), mesh, BND, definedon=mesh.Boundaries(top))
         self._force_control = False
+        self._lobatto_xy = self._surface_points()
+        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0}
         self._build_forms()
 
     # -- geometry of the contact ------------------------------------------------------------
@@ -159,11 +176,24 @@ class IndentationProblem:
         return fields[0], fields[1], None, fields[2]
 
     def _indicator_arg(self, u, lam, d):
-        """A CF that is > 0 exactly on the contact (active) set."""
+        """A CF that is > 0 exactly on the contact (active) set of the state (u, lam, d)."""
         g, _ = self.gap(u, d)
         if self.contact == "lagrange":
             return lam - self.eps * g
         return -g
+
+    def _surface_points(self):
+        """Reference coordinates of the Gauss-Lobatto points of the top segments (unique)."""
+        s, _ = lobatto_points(self.order + 1)
+        coords = self.mesh.ngmesh.Coordinates()
+        pts = []
+        for seg in self.mesh.ngmesh.Elements1D():
+            if self.mesh.ngmesh.GetBCName(seg.index - 1) != self.top:
+                continue
+            a, b = (coords[p.nr - 1, :2] for p in seg.vertices)
+            pts.extend(a + t * (b - a) for t in s)
+        pts = np.unique(np.round(np.array(pts), 12), axis=0)
+        return pts[np.argsort(pts[:, 0])]
 
     # -- forms ------------------------------------------------------------------------------
     def _build_forms(self):
@@ -171,7 +201,7 @@ class IndentationProblem:
         u, p, lam, d = self._split(trial)
         v, q, mu, e = self._split(test)
         fc = FormContext(self.mesh, self.model, self.order, False, self.thickness,
-                         u, p, v, q, self.u_hist)
+                         u, p, v, q, self.u_hist, state=self.gf.components[0])
         self.fc = fc
         self.theta, self.c1, self.c2, self.dt = fc.theta, fc.c1, fc.c2, fc.dt
         a = BilinearForm(self.X)
@@ -180,17 +210,21 @@ class IndentationProblem:
         dsg = ds(self.top, bonus_intorder=self.bonus)
         f_load = self.load / self.top_length
         if self.contact == "lagrange":
-            self.ds_contact = ds(self.top, intrules={SEGM: lobatto_rule(self.lam_order)})
+            self.ds_contact = ds(self.top, intrules={SEGM: lobatto_rule(self.order + 1)})
             c = self.eps
+            ua, _, la, da = self._split(self.state_act.components)
+            chi = IfPos(self._indicator_arg(ua, la, da), 1.0, 0.0)
             work = -lam * (n[0] * v[0] + n[1] * v[1] + n[1] * e) - f_load * e
-            ncp = (lam / c - IfPos(lam - c * g, lam / c - g, 0)) * mu
+            ncp = (lam / c - (lam / c - g) * chi) * mu
             a += self._compiled(work + ncp) * self.ds_contact
+            ind_implicit = self._indicator_arg(ua, la, da)
         else:
             self.ds_contact = dsg
             energy = 0.5 * self.eps * IfPos(-g, g * g, 0) - f_load * d
             a += Variation(self._compiled(energy) * dsg)
+            ind_implicit = -g
         if self.seal == "implicit":
-            ind = self._indicator_arg(u, lam, d)
+            ind = ind_implicit
         else:
             us, _, ls, dss = self._split(self.state_seal.components)
             ind = self._indicator_arg(us, ls, dss)
@@ -220,6 +254,14 @@ class IndentationProblem:
     def _integrate(self, cf, measure) -> float:
         return ngs.Integrate(cf * measure, self.mesh)
 
+    def make_newton(self, tol: float):
+        """The nonlinear solver the stepper uses for this device."""
+        if self.contact == "lagrange":
+            return ActiveSetNewton(self, tol=tol)
+        newton = Newton(self, tol=tol)
+        newton.linear = False                 # the contact tangent changes with the active set
+        return newton
+
     # -- degrees of freedom -----------------------------------------------------------------
     def free_dofs(self, force_control: bool):
         self._force_control = bool(force_control)
@@ -231,24 +273,65 @@ class IndentationProblem:
         self.gf.vec[self.delta_dof] = value
 
     def prepare(self, t: float):
-        """Before every step attempt at time t (the state holds the predictor, the load is set):
-        move the indenter to x_c(t); under force control make sure the predicted state
-        touches (the depth equation is singular without contact); store the predicted state
-        for seal="predicted"."""
+        """Before every step attempt at time t (the state holds the predictor): move the
+        indenter to x_c(t); under force control make sure the predicted state touches (the
+        depth equation is singular without contact); freeze the predicted seal set."""
         self.xc.Set(self.path(t))
-        if self._force_control and self.load.Get() > 0 and not self._touching():
+        if self._force_control and not self._touching():
             self._touch()
         if self.seal == "predicted":
             self.state_seal.vec.data = self.gf.vec
 
     def _touching(self) -> bool:
-        return self._integrate(self._active, self.ds_contact) > 0
+        return bool(np.any(self.point_status()[2]))
 
     def _touch(self):
         """Lower the indenter onto the current surface: the deepest point penetrates by a hair."""
-        xs, g, _ = self.surface_samples()
+        _, g, _ = self.surface_samples()
         self.set_delta(self.delta + float(np.min(g)) + 1e-6 * self.h_contact)
 
+    # -- the active set (contact="lagrange") -------------------------------------------------
+    def point_status(self, vec=None):
+        """(lam, g, active) at the surface's Gauss-Lobatto points for the state ``vec``
+        (default: the current solution)."""
+        gf = self.gf
+        if vec is not None:
+            gf = self._scratch()
+            gf.vec.data = vec
+        xy = self._lobatto_xy
+        pts = self.mesh(xy[:, 0], xy[:, 1], VOL_or_BND=BND)
+        uv = np.asarray(gf.components[0](pts)).reshape(-1, 2)
+        d = gf.vec[self.delta_dof]
+        cy = self.thickness + self.radius - d
+        g = np.hypot(xy[:, 0] + uv[:, 0] - self.xc.Get(), xy[:, 1] + uv[:, 1] - cy) - self.radius
+        if self.contact == "lagrange":
+            lam = np.asarray(gf.components[2](pts)).ravel()
+            return lam, g, lam - self.eps.Get() * g > 0
+        lam = self.eps.Get() * np.maximum(-g, 0.0)
+        return lam, g, g < 0
+
+    def _scratch(self):
+        if not hasattr(self, "_gf_scratch"):
+            self._gf_scratch = GridFunction(self.X)
+        return self._gf_scratch
+
+    def freeze_active_set(self):
+        """Freeze chi (and the implicit seal) at the current state; returns the active flags."""
+        self.state_act.vec.data = self.gf.vec
+        self._frozen = self.point_status()[2]
+        return self._frozen
+
+    def active_set_check(self, scales):
+        """(consistent, violation, new active flags) of the current solution against the
+        frozen active set: violation = max(tension on active points / l-scale, penetration on
+        inactive points / u-scale)."""
+        lam, g, active = self.point_status()
+        frozen = self._frozen
+        tension = np.max(-lam[frozen], initial=0.0) / scales["l"]
+        penetration = np.max(-g[~frozen], initial=0.0) / scales["u"]
+        return bool(np.array_equal(active, frozen)), max(tension, penetration), active
+
+    # -- time step control ------------------------------------------------------------------
     def max_step(self, t: float) -> float:
         """Largest step from t: while sliding the indenter moves at most slide_cfl surface
         elements (h_c) per step, and steps land on the slide's reversals."""
@@ -313,7 +396,7 @@ class IndentationProblem:
 
     def contact_profile(self, samples: int | None = None):
         """(x_ref, x_current, contact pressure, pore pressure, active) along the top near the
-        indenter; the contact pressure is per reference length (MPa)."""
+        indenter; pressures in MPa, the contact pressure per reference length."""
         xs, g, xcur = self.surface_samples(samples)
         pts = self.mesh(xs, np.full_like(xs, self.thickness), VOL_or_BND=BND)
         pf = np.asarray(self.gf.components[1](pts)).ravel()
@@ -326,36 +409,42 @@ class IndentationProblem:
             pc = self.eps.Get() * np.maximum(-g, 0.0)
         return xs, xcur, pc, pf, active
 
-    def contact_edges(self, samples: int | None = None):
+    def contact_edges(self):
         """(x_left, x_right) of the contact zone in current coordinates, or None.
 
-        The ends of the active set on a fine sampling of the surface; under the Lagrange
-        formulation each end is refined by extrapolating lam^2 (linear at a Hertz-type
-        square-root edge) from the last two sampled points inside the zone to zero."""
-        xs, xcur, pc, _, active = self.contact_profile(samples)
+        The outermost active Gauss-Lobatto points, each moved outward by extrapolating lam^2
+        (linear at a Hertz-type square-root edge) from the two outermost active points to
+        zero, at most to the next (inactive) point."""
+        lam, g, active = self.point_status()
         if not active.any():
             return None
-        i0, i1 = np.flatnonzero(active)[[0, -1]]
+        xy = self._lobatto_xy
+        pts = self.mesh(xy[:, 0], xy[:, 1], VOL_or_BND=BND)
+        xcur = xy[:, 0] + np.asarray(self.gf.components[0](pts)).reshape(-1, 2)[:, 0]
+        idx = np.flatnonzero(active)
+        i0, i1 = idx[0], idx[-1]
 
-        def edge(i, j):                    # i: last inside, j: neighbour further inside
-            if j < 0 or j >= xs.size or self.contact != "lagrange" or not active[j]:
+        def edge(i, inner, outer):
+            if self.contact != "lagrange" or not (0 <= inner < xcur.size) or not active[inner]:
                 return xcur[i]
-            a2, b2 = pc[i] ** 2, pc[j] ** 2
+            a2, b2 = max(lam[i], 0.0) ** 2, max(lam[inner], 0.0) ** 2
             if b2 <= a2:
                 return xcur[i]
-            s = a2 / (b2 - a2)
-            step = xcur[i] - xcur[j]
-            return xcur[i] + min(s, 1.0) * step
+            reach = a2 / (b2 - a2) * (xcur[i] - xcur[inner])
+            if 0 <= outer < xcur.size:
+                limit = xcur[outer] - xcur[i]
+                reach = np.sign(limit) * min(abs(reach), abs(limit))
+            return xcur[i] + reach
 
-        return edge(i0, i0 + 1), edge(i1, i1 - 1)
+        return float(edge(i0, i0 + 1, i0 - 1)), float(edge(i1, i1 - 1, i1 + 1))
 
     @property
     def _xmin(self):
-        return float(self.mesh.ngmesh.Coordinates()[:, 0].min())
+        return float(self._lobatto_xy[0, 0])
 
     @property
     def _xmax(self):
-        return float(self.mesh.ngmesh.Coordinates()[:, 0].max())
+        return float(self._lobatto_xy[-1, 0])
 
     # -- state ------------------------------------------------------------------------------
     def accept(self):
@@ -371,9 +460,11 @@ class IndentationProblem:
         self.gf.vec[:] = 0.0
         for g in self.u_hist:
             g.vec[:] = 0.0
+        self.state_act.vec[:] = 0.0
         self.state_seal.vec[:] = 0.0
         self.xc.Set(self.path(0.0))
         self.eps.Set(self._penalty_value())
+        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0}
         for fn in self.fc.reset_callbacks:
             fn()
 
@@ -389,6 +480,79 @@ class IndentationProblem:
     @property
     def ndof(self) -> int:
         return self.X.ndof
+
+
+class ActiveSetNewton(Newton):
+    """Semi-smooth Newton for the collocated contact conditions, as a primal-dual active-set
+    loop: the active set chi is frozen at the start state, the (then smooth) system is solved
+    by the base Newton, chi is re-evaluated from the solution, and so on until it is
+    unchanged; a node at the switch is accepted when its violation is below
+    ``problem.contact_tol`` (relative to the block scales).  A repeated active set (cycle)
+    ends the loop with the least-violating state if that is below 100 x contact_tol."""
+
+    def __init__(self, problem, *, tol: float = 1e-9, maxit: int = 20, max_updates: int = 12,
+                 **kw):
+        super().__init__(problem, tol=tol, maxit=maxit, **kw)
+        self.linear = False
+        self.max_updates = max_updates
+        self._inv = None
+
+    def _factorise(self, free, key):
+        """Refactor in place: the sparsity (and so the solver's symbolic analysis, 80 % of a
+        PARDISO factorisation at 4k-10k dofs) is the same at every iteration."""
+        a, vec = self.problem.a, self.problem.gf.vec
+        t0 = time.perf_counter()
+        a.AssembleLinearization(vec)
+        t1 = time.perf_counter()
+        if self._inv is not None and self._inv[0] is free and self._inv[2] is a.mat:
+            inv = self._inv[1]
+            inv.Update()
+        else:
+            inv = a.mat.Inverse(free, inverse=self.solver)
+            self._inv = (free, inv, a.mat)
+        self.timers.assembly += t1 - t0
+        self.timers.factorisation += time.perf_counter() - t1
+        self.total_factorisations += 1
+        return inv
+
+    def solve(self, free, *, scales: dict, key=None) -> NewtonReport:
+        prob = self.problem
+        total = NewtonReport(converged=False)
+        frozen = prob.freeze_active_set()
+        seen = {frozen.tobytes()}
+        best = None
+        for k in range(self.max_updates + 1):
+            rep = super().solve(free, scales=scales, key=None)
+            total.iterations += rep.iterations
+            total.residuals += rep.residuals
+            total.corrections += rep.corrections
+            total.factorisations += rep.factorisations
+            if not rep.converged:
+                total.reason = f"inner Newton after {k} active-set updates: {rep.reason}"
+                return total
+            consistent, violation, active = prob.active_set_check(scales)
+            if consistent or violation <= prob.contact_tol:
+                total.converged = True
+                if not consistent:
+                    prob.stats["degenerate_accepts"] += 1
+                return total
+            if best is None or violation < best[0]:
+                best = (violation, prob.gf.vec.FV().NumPy().copy())
+            sig = active.tobytes()
+            if sig in seen:
+                break
+            seen.add(sig)
+            prob.stats["active_set_updates"] += 1
+            prob.freeze_active_set()
+        if best is not None and best[0] <= 100 * prob.contact_tol:
+            prob.gf.vec.FV().NumPy()[:] = best[1]
+            prob.freeze_active_set()
+            prob.stats["degenerate_accepts"] += 1
+            total.converged = True
+            return total
+        total.reason = (f"contact active set did not settle (cycle or {self.max_updates} updates; "
+                        f"least violation {best[0] if best else float('nan'):.2e})")
+        return total
 
 
 def _smallest_segment(mesh, name: str) -> float:

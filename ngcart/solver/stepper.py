@@ -103,11 +103,14 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     if grid is not None:
         _check_grid(grid, bps)
         t_end = float(grid[-1])
+    max_step = getattr(problem, "max_step", None)
     wall0 = time.perf_counter()
     while t < t_end * (1 - 1e-12):
         nb = next(b for b in bps if b > t * (1 + 1e-12) + 1e-15)
         if grid is None:
             h = min(dt, dt_max, nb - t)
+            if max_step is not None:                # a device's own step limit (sliding contact)
+                h = min(h, max_step(t))
             if h < nb - t < 1.5 * h:                # avoid a sliver step before the breakpoint
                 h = (nb - t) / 2
         else:
@@ -209,7 +212,8 @@ def _newton(problem, tol):
     step coefficients and parameter values) serves every run and every fit evaluation."""
     cache = problem.__dict__.setdefault("_newton_solvers", {})
     if tol not in cache:
-        cache[tol] = Newton(problem, tol=tol)
+        make = getattr(problem, "make_newton", None)      # a device may bring its own solver
+        cache[tol] = make(tol) if make is not None else Newton(problem, tol=tol)
     return cache[tol]
 
 

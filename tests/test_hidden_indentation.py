@@ -1,0 +1,14 @@
+"""Hidden-effect proof in indentation at three speeds (the paper's test): fibrils and
+strain_permeability, each hidden in turn.  Skipped until the indentation device exists."""
+import pytest
+
+from ngcart.hidden import INDENTATION_CASES, indentation_available, problems, run_case
+
+pytestmark = pytest.mark.skipif(not indentation_available(), reason="indentation is not available yet")
+
+
+@pytest.mark.parametrize("name", sorted(INDENTATION_CASES))
+def test_loop_finds_the_hidden_effect_in_indentation(name):
+    case = INDENTATION_CASES[name]
+    result = run_case(case)
+    assert not problems(result, case), problems(result, case)

@@ -26,7 +26,9 @@ CONTROLS = ("displacement", "force")
 #: Specimen.extra entries: key -> (dimension, test kinds that need it)
 EXTRA = {"indenter_radius": ("length", ("indentation",))}
 TOP_KEYS = ("name", "noise", "specimen", "test", "runs")
-RUN_KEYS = ("name", "data", "program")
+RUN_KEYS = ("name", "data", "program", "slide")
+#: optional [test] entries: key -> (dimension, test kinds that use it, default)
+TEST_OPTIONS = {"seepage": ("seepage", ("indentation",), 1.0)}
 #: a measured force drive is simplified to within max(1e-3 x peak, NOISE_TOLERANCE x noise)
 NOISE_TOLERANCE = 5.0
 
@@ -52,12 +54,20 @@ class Specimen:
 
 @dataclass(frozen=True)
 class Test:
-    """kind: confined-compression | unconfined-compression | indentation; control: displacement | force."""
+    """kind: confined-compression | unconfined-compression | indentation; control: displacement | force.
+
+    ``options`` holds kind-specific settings such as the seepage coefficient of the free surface
+    (indentation, mm^3/(N s); default 1, see TEST_OPTIONS)."""
 
     __test__ = False  # not a pytest test class
 
     kind: str
     control: str
+    options: dict = field(default_factory=dict, hash=False)
+
+    def option(self, key: str):
+        """An option's value, or its default."""
+        return self.options.get(key, TEST_OPTIONS[key][2])
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,6 +97,8 @@ class Run:
     data: Measured | None = None
     source: Path | None = None
     from_program: bool = False
+    #: indentation: the horizontal path of the indenter centre (ngcart.slide.SlidePath) or None
+    slide: object = None
 
 
 @dataclass(frozen=True)
@@ -141,9 +153,21 @@ def _specimen(table, kind, *, file) -> Specimen:
 
 
 def _test(table, *, file) -> Test:
-    check_keys(table, ("kind", "control"), file=file, where="[test]", required=("kind", "control"))
-    return Test(choice(table["kind"], KINDS, file=file, where="[test] kind"),
-                choice(table["control"], CONTROLS, file=file, where="[test] control"))
+    check_keys(table, ("kind", "control", *TEST_OPTIONS), file=file, where="[test]",
+               required=("kind", "control"))
+    kind = choice(table["kind"], KINDS, file=file, where="[test] kind")
+    options = {}
+    for key, (dim, kinds, _) in TEST_OPTIONS.items():
+        if key in table:
+            if kind not in kinds:
+                raise InputError(f"{key} is only used for {' or '.join(kinds)}, not {kind}", file=file,
+                                 where=f"[test] {key}", fix=f"remove {key}")
+            v = to_internal(table[key], dim, file=file, where=f"[test] {key}")
+            if v < 0:
+                raise InputError(f"{key} = {table[key]!r} is negative", file=file, where=f"[test] {key}",
+                                 fix="give a value >= 0 (0 seals the surface)")
+            options[key] = v
+    return Test(kind, choice(table["control"], CONTROLS, file=file, where="[test] control"), options)
 
 
 def _cell(text: str, column: str, *, file, line) -> float:
@@ -245,12 +269,19 @@ def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
         raise InputError("a run needs data or program (or both)", file=file, where=label,
                          fix='give data = "run.csv" for a measured curve, or program = [...] to prescribe the load')
     quantity = drive_quantity(specimen, test)
+    slide = None
+    if "slide" in table:
+        if test.kind != "indentation":
+            raise InputError(f"slide is only used for indentation, not {test.kind}", file=file,
+                             where=f"{label} slide", fix="remove slide")
+        from .slide import parse_slide
+        slide = parse_slide(table["slide"], file=file, where=f"{label} slide")
     program = None
     if "program" in table:
         program = from_program(table["program"], quantity, file=file, where=f"{label} program")
         _check_drive(program, quantity, specimen, file=file, where=f"{label} program")
         if "data" not in table:
-            return Run(name, program)
+            return Run(name, program, slide=slide)
     if not isinstance(table["data"], str):
         raise InputError(f"data = {table['data']!r} is not a file name", file=file, where=f"{label} data",
                          fix='write data = "ramp_2s.csv"')
@@ -266,10 +297,10 @@ def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
     if program is not None:
         _check_agreement(program, data.time, drive, tol, test.control, specimen, name=name, file=file,
                          where=label, csv=table["data"])
-        return Run(name, program, data, csv_path, from_program=True)
+        return Run(name, program, data, csv_path, from_program=True, slide=slide)
     history = from_samples(data.time, drive, tolerance=tol, file=str(csv_path), name=test.control)
     _check_drive(history, quantity, specimen, file=str(csv_path), where=f"{test.control} column")
-    return Run(name, history, data, csv_path)
+    return Run(name, history, data, csv_path, slide=slide)
 
 
 #: a measured drive may depart from its program by this fraction of the program's peak
@@ -350,6 +381,8 @@ def write_experiment(exp: Experiment, path) -> Path:
     runs, used = [], set()
     for run in exp.runs:
         entry = {"name": run.name}
+        if run.slide is not None:
+            entry["slide"] = run.slide.to_program()
         if run.from_program or run.data is None:
             entry["program"] = run.history.to_program(exp.drive_quantity)
         if run.data is not None:
@@ -368,7 +401,8 @@ def write_experiment(exp: Experiment, path) -> Path:
         "specimen": {"geometry": sp.geometry, "thickness": format_quantity(sp.thickness, "length"),
                      "width": format_quantity(sp.width, "length"),
                      **{k: format_quantity(v, EXTRA[k][0]) for k, v in sp.extra.items()}},
-        "test": {"kind": exp.test.kind, "control": exp.test.control},
+        "test": {"kind": exp.test.kind, "control": exp.test.control,
+                 **{k: format_quantity(v, TEST_OPTIONS[k][0]) for k, v in exp.test.options.items()}},
         "runs": runs,
     }
     return write_atomic(path, dumps(doc))

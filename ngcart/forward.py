@@ -47,7 +47,8 @@ class ForwardModel:
                  rtol: float = 1e-4, newton_tol: float = 1e-10, jit: bool = False):
         self.experiment, self.model, self.options = experiment, model, options
         self.rtol, self.newton_tol = rtol, newton_tol
-        self.problem = build_problem(experiment.specimen, experiment.test, model, options, jit=jit)
+        self.problem = build_problem(experiment.specimen, experiment.test, model, options, jit=jit,
+                                     runs=experiment.runs)
         self.control = experiment.test.control
         self.observable = "force" if self.control == "displacement" else "displacement"
         self.grids = [None] * len(experiment.runs)
@@ -79,6 +80,8 @@ class ForwardModel:
         out = []
         for i, run in enumerate(self.experiment.runs):
             grid = None if (adapt or self.grids[i] is None) else self.grids[i]
+            if hasattr(self.problem, "configure_run"):     # per-run device set-up (indenter path)
+                self.problem.configure_run(run)
             traj = integrate(self.problem, run.history, control=self.control, rtol=self.rtol,
                              newton_tol=self.newton_tol, times=grid)
             if grid is None:
@@ -117,6 +120,8 @@ class ForwardModel:
         preds, jacs = [], []
         for i, run in enumerate(self.experiment.runs):
             grid = None if (adapt or self.grids[i] is None) else self.grids[i]
+            if hasattr(self.problem, "configure_run"):     # per-run device set-up (indenter path)
+                self.problem.configure_run(run)
             traj = integrate(self.problem, run.history, control=self.control, rtol=self.rtol,
                              newton_tol=self.newton_tol, times=grid, tangent=tl)
             if grid is None:

@@ -19,7 +19,7 @@ import geometries
 from .errors import InputError
 from .solver.problem import BiphasicProblem, Boundaries
 
-KINDS = ("confined-compression", "unconfined-compression")
+KINDS = ("confined-compression", "unconfined-compression", "indentation")
 
 
 @dataclass(frozen=True)
@@ -44,8 +44,9 @@ class MeshOptions:
 
 
 def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *,
-                  jit: bool = False) -> BiphasicProblem:
-    """The discretised problem of one specimen under one test kind."""
+                  jit: bool = False, runs=()) -> BiphasicProblem:
+    """The discretised problem of one specimen under one test kind (``runs``: the runs it will
+    integrate; indentation refines the mesh along their indenter paths)."""
     options.check()
     h = specimen.thickness
     axi = specimen.geometry == "axisymmetric"
@@ -69,5 +70,9 @@ def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *
             factor = 2.0
         return BiphasicProblem(mesh, model, bnd, order=options.order, axisymmetric=axi,
                                thickness=h, force_factor=factor, jit=jit)
+    if test.kind == "indentation":       # rigid cylinder on a plane-strain strip
+        from .solver.indentation import build_indentation
+        return build_indentation(specimen, test, model, maxh=options.maxh, order=options.order,
+                                 runs=runs, jit=jit)
     raise InputError(f"test kind '{test.kind}' is not available yet", where="[test] kind",
                      fix="use " + " or ".join(f"'{k}'" for k in KINDS))

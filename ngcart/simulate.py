@@ -15,6 +15,8 @@ def as_model(model_or_spec) -> Biphasic:
 
 def simulate_run(problem, run, control: str, *, rtol: float = 1e-4, progress=None) -> RunResult:
     """One run: integrate the problem over the run's drive history."""
+    if hasattr(problem, "configure_run"):      # per-run device set-up (indenter path)
+        problem.configure_run(run)
     traj = integrate(problem, run.history, control=control, rtol=rtol, progress=progress)
     stats = dict(traj.stats, fluid_load_support_peak=_fls_at_peak(traj))
     return RunResult(run=run.name, time=traj.time, displacement=traj.delta, force=traj.force,
@@ -31,7 +33,7 @@ def simulate_experiment(experiment, model_spec, *, maxh=None, order: int = 2, rt
     """Simulate every run of ``experiment`` with the model (a ModelSpec or a Biphasic)."""
     model = as_model(model_spec)
     problem = build_problem(experiment.specimen, experiment.test, model,
-                            MeshOptions(maxh=maxh, order=order), jit=jit)
+                            MeshOptions(maxh=maxh, order=order), jit=jit, runs=experiment.runs)
     results = []
     for run in experiment.runs:
         bar = _progress_bar(run, progress)

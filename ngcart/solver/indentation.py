@@ -43,9 +43,9 @@ Drainage (the paper's FLOW subroutine): every free surface (top, left, right) ha
 seepage condition  Q.n = c_s p  (outflow per reference area), i.e. the residual
     - theta int c_s p q dA
 with c_s = ``seepage`` (1 mm^3/(N s) by default) except where the indenter touches, where
-c_s = 0 (sealed).  The switch is the contact indicator chi itself (``seal="implicit"``,
-default): the sealed set is the contact set of the converged step (with the active-set loop
-it is updated together with chi).  ``seal="predicted"`` freezes it at the predicted state of
+c_s = 0 (sealed).  The switch is the contact zone {lam > 0} of the step (``seal="implicit"``,
+default; for the penalty {g < 0}): with the active-set loop it is updated together with chi,
+so the sealed set is the contact set of the converged step.  ``seal="predicted"`` freezes it at the predicted state of
 the step instead (the contact set extrapolated from the previous steps).
 
 Observables: force (vertical contact force, N/mm, compression positive), delta (= d),
@@ -77,6 +77,9 @@ SLIDE_CFL = 1.0
 #: accepted violation of the contact conditions at a node sitting at the switch (relative)
 CONTACT_TOL = 1e-5
 CONTACTS = ("lagrange", "penalty")
+#: implicit: sealed on the contact set of the step; predicted: on the predicted contact set;
+#: none: no switching (the top drains under the indenter too; for comparison only)
+SEALS = ("implicit", "predicted", "none")
 
 
 def lobatto_points(m: int) -> tuple[np.ndarray, np.ndarray]:
@@ -115,8 +118,8 @@ class IndentationProblem:
                  top: str = "top", sides: str = "left|right", bottom: str = "bottom"):
         if order < 1:
             raise ValueError("order k must be >= 1 (Taylor-Hood P(k+1)-P(k))")
-        if seal not in ("implicit", "predicted"):
-            raise ValueError("seal must be 'implicit' or 'predicted'")
+        if seal not in SEALS:
+            raise ValueError(f"seal must be one of {SEALS}")
         if contact not in CONTACTS:
             raise ValueError(f"contact must be one of {CONTACTS}")
         self.mesh, self.model, self.order, self.contact = mesh, model, order, contact
@@ -146,6 +149,7 @@ class IndentationProblem:
         self.xc = Parameter(self.path(0.0))    # indenter centre x (mm)
         self.c_free = Parameter(float(seepage))
         self.eps = Parameter(self._penalty_value())
+        self._lam_floor = Parameter(1e-12 * self.model.values["E"])
         offs = np.cumsum([0] + [sp.ndof for sp in spaces])
         self.blocks = {"u": slice(offs[0], offs[1]), "p": slice(offs[1], offs[2])}
         self.blocks["l"] = slice(offs[2], offs[3]) if contact == "lagrange" else slice(offs[2], offs[2])
@@ -176,10 +180,20 @@ class IndentationProblem:
         return fields[0], fields[1], None, fields[2]
 
     def _indicator_arg(self, u, lam, d):
-        """A CF that is > 0 exactly on the contact (active) set of the state (u, lam, d)."""
+        """A CF that is > 0 exactly on the active set of the state (u, lam, d) at the
+        collocation points (lam - c g > 0); between them it interpolates (and depends on c)."""
         g, _ = self.gap(u, d)
         if self.contact == "lagrange":
             return lam - self.eps * g
+        return -g
+
+    def _contact_arg(self, u, lam, d):
+        """A CF > 0 on the contact zone, independent of c: lam > 0 (the interpolated contact
+        pressure; it vanishes at the inactive collocation points) or, for the penalty, g < 0.
+        It defines the sealed surface and the zone of the fluid load support."""
+        if self.contact == "lagrange":
+            return lam - self._lam_floor     # above round-off (lam = 1e-20 in inactive segments)
+        g, _ = self.gap(u, d)
         return -g
 
     def _surface_points(self):
@@ -217,18 +231,19 @@ class IndentationProblem:
             work = -lam * (n[0] * v[0] + n[1] * v[1] + n[1] * e) - f_load * e
             ncp = (lam / c - (lam / c - g) * chi) * mu
             a += self._compiled(work + ncp) * self.ds_contact
-            ind_implicit = self._indicator_arg(ua, la, da)
+            ind_implicit = self._contact_arg(ua, la, da)
         else:
             self.ds_contact = dsg
             energy = 0.5 * self.eps * IfPos(-g, g * g, 0) - f_load * d
             a += Variation(self._compiled(energy) * dsg)
             ind_implicit = -g
         if self.seal == "implicit":
-            ind = ind_implicit
-        else:
+            cs_top = IfPos(ind_implicit, 0, self.c_free)
+        elif self.seal == "predicted":
             us, _, ls, dss = self._split(self.state_seal.components)
-            ind = self._indicator_arg(us, ls, dss)
-        cs_top = IfPos(ind, 0, self.c_free)
+            cs_top = IfPos(self._contact_arg(us, ls, dss), 0, self.c_free)
+        else:
+            cs_top = self.c_free
         a += self._compiled(-fc.theta * cs_top * p * q) * dsg
         if self.sides:
             a += self._compiled(-fc.theta * self.c_free * p * q) * ds(self.sides)
@@ -236,7 +251,7 @@ class IndentationProblem:
         # observables on the solution
         uh, ph, lh, dh = self._split(self.gf.components)
         gh, nh = self.gap(uh, dh)
-        self._active = IfPos(self._indicator_arg(uh, lh, dh), 1.0, 0.0)
+        self._active = IfPos(self._contact_arg(uh, lh, dh), 1.0, 0.0)
         self._pc = lh if self.contact == "lagrange" else self.eps * IfPos(-gh, -gh, 0.0)
         self._fz = self._pc * (-nh[1])
         H = BoundaryFromVolumeCF(displacement_gradient(uh, False))
@@ -567,3 +582,57 @@ def _smallest_segment(mesh, name: str) -> float:
     if not math.isfinite(best):
         raise ValueError(f"the mesh has no boundary named {name!r}")
     return best
+
+
+# ----------------------------------------------------------------------------- set-up
+
+def contact_halfwidth_estimate(specimen, test, model, runs=()) -> float:
+    """A generous estimate of the contact half-width (mm) for sizing the refined zone:
+    the chord of the cylinder at the peak depth (displacement control) or the drained Hertz
+    half-width at the peak load (force control), capped at the chord at 30 % of the thickness."""
+    R, h = specimen.extra["indenter_radius"], specimen.thickness
+    cap = math.sqrt(2 * R * 0.3 * h)
+    peaks = [float(np.max(np.abs(r.history.values))) for r in runs] or [0.1 * h]
+    peak = max(peaks)
+    if test.control == "displacement":
+        return min(math.sqrt(2 * R * min(peak, h)), cap)
+    vals = model.values
+    E_star = vals["E"] / (1 - vals["nu"] ** 2)
+    return min(math.sqrt(4 * peak * R / (math.pi * E_star)), cap)
+
+
+def build_indentation(specimen, test, model, *, maxh=None, order=2, runs=(), jit=False,
+                      quads=False, **device) -> IndentationProblem:
+    """Mesh and device for ``test.kind == "indentation"`` (plane strain).
+
+    The strip [-L/2, L/2] x [0, h] (L = specimen width) is refined to ``maxh`` (default h/30)
+    in a band of depth h/3 under the indenter's whole path (the union of the runs' slide
+    extents, widened by 1.5x the estimated contact half-width), and meshed at
+    min(6 maxh, h/3) elsewhere; element order k: Taylor-Hood P(k+1)-P(k)."""
+    import geometries
+    from ..errors import InputError
+    if specimen.geometry != "plane-strain":
+        raise InputError("indentation is modelled in plane strain (a cylinder on a strip)",
+                         where="[specimen] geometry", fix='use geometry = "plane-strain"')
+    h, L = specimen.thickness, specimen.width
+    R = specimen.extra["indenter_radius"]
+    hf = maxh or h / 30
+    hc = max(hf, min(6 * hf, h / 3))
+    a = contact_halfwidth_estimate(specimen, test, model, runs)
+    lo, hi = 0.0, 0.0
+    for r in runs:
+        path = getattr(r, "slide", None)
+        if path is not None:
+            e0, e1 = path.extent
+            lo, hi = min(lo, e0), max(hi, e1)
+    w = 1.5 * a + 2 * hf
+    zone = (max(-L / 2, lo - w), min(L / 2, hi + w))
+    if hi + a > L / 2 or lo - a < -L / 2:
+        raise InputError(f"the indenter's path [{lo:g}, {hi:g}] mm with a contact half-width of "
+                         f"~{a:.2g} mm runs off the {L:g} mm strip", where="[[runs]] slide",
+                         fix="use a longer strip (the paper's sliding model is 25 mm long) or a "
+                             "shorter stroke")
+    mesh = geometries.indentation_strip(L, h, maxh=hc, fine_maxh=hf, fine_zone=zone,
+                                        fine_depth=min(h, h / 3), quads=quads)
+    device.setdefault("seepage", test.option("seepage") if hasattr(test, "option") else SEEPAGE)
+    return IndentationProblem(mesh, model, radius=R, thickness=h, order=order, jit=jit, **device)

@@ -1,0 +1,155 @@
+"""Rigid cylinder on a biphasic strip (ngcart.solver.indentation): Hertz-type checks, independence
+of the contact parameter, seepage switching, force control, sliding.  Coarse meshes, order 1."""
+import math
+
+import numpy as np
+import pytest
+
+import geometries
+from ngcart.model import Biphasic
+from ngcart.protocol import LoadHistory
+from ngcart.slide import parse_slide
+from ngcart.solver.indentation import IndentationProblem
+from ngcart.solver.stepper import integrate
+
+R = 5.0
+
+
+def hertz(F, E_star):
+    """Plane-strain Hertz (rigid cylinder, half-plane): half-width a and peak pressure p0."""
+    a = math.sqrt(4 * F * R / (math.pi * E_star))
+    return a, 2 * F / (math.pi * a)
+
+
+def reference_halfwidth(prob):
+    """Contact half-width in reference coordinates (linear Hertz theory does not distinguish
+    reference and current positions; at nu < 0.5 the surface moves inward by ~2 % of a)."""
+    xl, xr = prob.contact_edges()
+    lam, g, active = prob.point_status()
+    xy = prob._lobatto_xy
+    import ngsolve as ngs
+    pts = prob.mesh(xy[:, 0], xy[:, 1], VOL_or_BND=ngs.BND)
+    ux = np.asarray(prob.gf.components[0](pts)).reshape(-1, 2)[:, 0]
+    i = np.flatnonzero(active)
+    return 0.5 * ((xr - ux[i[-1]]) - (xl - ux[i[0]]))
+
+
+@pytest.fixture(scope="module")
+def thick_mesh():
+    """A thick layer (a/h ~ 0.04): 40 x 10 mm, 0.05 mm elements under the indenter."""
+    return geometries.indentation_strip(40.0, 10.0, maxh=2.0, fine_maxh=0.05, fine_zone=(-1, 1),
+                                        fine_depth=0.5)
+
+
+@pytest.mark.parametrize("state", ["drained", "undrained"])
+def test_hertz_contact_of_a_thick_layer(thick_mesh, state):
+    """Half-width and peak pressure against plane-strain Hertz at the computed force, within 2 %
+    (measured: drained +0.7 % / -1.2 %, undrained +1.4 % / +0.6 %; the rest is a/h, a/R and
+    the mesh).  Drained = equilibrium (one long step with high permeability), undrained =
+    instantaneous (no drainage, so nu -> 0.5: E* = 4 mu)."""
+    E, nu = 0.44, 0.125
+    if state == "drained":
+        model, seepage, E_star = Biphasic("small", k0=1e4), 1.0, E / (1 - nu ** 2)
+        T = 100.0
+    else:
+        model, seepage, E_star = Biphasic("small", k0=1e-10), 0.0, 4 * E / (2 * (1 + nu))
+        T = 1.0
+    prob = IndentationProblem(thick_mesh, model, radius=R, thickness=10.0, order=1,
+                              seepage=seepage)
+    hist = LoadHistory(np.array([0.0, T]), np.array([0.0, 0.06]))
+    tr = integrate(prob, hist, control="displacement", times=[0.0, T])
+    F = tr.force[-1]
+    a_h, p0 = hertz(F, E_star)
+    a_fe = reference_halfwidth(prob)
+    p_max = prob.contact_profile(4000)[2].max()
+    assert abs(a_fe / a_h - 1) < 0.02, (a_fe, a_h)
+    assert abs(p_max / p0 - 1) < 0.02, (p_max, p0)
+    fls = tr.fluid_force[-1] / F
+    assert (fls < 0.01) if state == "drained" else (fls > 0.9)
+
+
+@pytest.fixture(scope="module")
+def strip_mesh():
+    return geometries.indentation_strip(10.0, 1.5, maxh=0.3, fine_maxh=0.15, fine_zone=(-2, 2),
+                                        fine_depth=0.5)
+
+
+def _ramp(depth=0.15, ramp=1.0, hold=1.0):
+    return LoadHistory(np.array([0.0, ramp, ramp + hold]), np.array([0.0, depth, depth]))
+
+
+def test_result_does_not_depend_on_the_contact_parameter(strip_mesh):
+    """Augmented Lagrangian: raising c 10x changes the peak force by < 1e-6 (the conditions are
+    satisfied exactly at the collocation points; c only steers the active-set updates)."""
+    runs = {}
+    grid = None
+    for beta in (100.0, 1000.0):
+        prob = IndentationProblem(strip_mesh, Biphasic("small"), radius=R, thickness=1.5,
+                                  order=1, penalty_factor=beta)
+        tr = integrate(prob, _ramp(), control="displacement", rtol=1e-2, times=grid)
+        grid = tr.time
+        runs[beta] = tr
+    f1, f2 = runs[100.0].force, runs[1000.0].force
+    assert np.max(np.abs(f2 - f1)) < 1e-6 * np.max(f1)
+    assert np.max(np.abs(runs[1000.0].fluid_force - runs[100.0].fluid_force)) < 1e-6 * np.max(f1)
+
+
+@pytest.mark.slow
+def test_penalty_contact_converges_with_the_penalty(strip_mesh):
+    """Penalty variant: the peak force changes by < 1 % when the penalty is raised 10x, and it
+    approaches the augmented-Lagrangian value."""
+    peaks = {}
+    for contact, beta in (("penalty", 100.0), ("penalty", 1000.0), ("lagrange", 100.0)):
+        prob = IndentationProblem(strip_mesh, Biphasic("small"), radius=R, thickness=1.5,
+                                  order=1, contact=contact, penalty_factor=beta)
+        tr = integrate(prob, _ramp(hold=0.2), control="displacement", rtol=1e-2)
+        peaks[contact, beta] = tr.force.max()
+    p1, p2, al = peaks["penalty", 100.0], peaks["penalty", 1000.0], peaks["lagrange", 100.0]
+    assert abs(p2 / p1 - 1) < 0.01
+    assert abs(p2 - al) < abs(p1 - al)
+
+
+def test_seepage_follows_the_contact(strip_mesh):
+    """Sealed under the indenter, draining elsewhere: the fluid load support lies between the
+    fully sealed top (c_s = 0) and a top that drains under the indenter too (no switching)."""
+    fls = {}
+    for case, seepage, seal in (("switched", 1.0, "implicit"), ("sealed", 0.0, "implicit"),
+                                ("open", 1.0, "none")):
+        prob = IndentationProblem(strip_mesh, Biphasic("small"), radius=R, thickness=1.5,
+                                  order=1, seepage=seepage, seal=seal)
+        tr = integrate(prob, _ramp(hold=2.0), control="displacement", rtol=1e-2)
+        fls[case] = tr.fluid_force[-1] / tr.force[-1]
+        if case == "switched":
+            # the sealed surface holds a pore pressure far above what the draining surface
+            # (flux c_s p, c_s = 1) holds 0.3 mm beyond the contact edges
+            xs, xc, pc, pf, active = prob.contact_profile(2000)
+            xl, xr = xs[active][[0, -1]]
+            away = (xs < xl - 0.3) | (xs > xr + 0.3)
+            assert pf[active].max() > 10 * np.abs(pf[away]).max()
+    assert fls["sealed"] > fls["switched"] > fls["open"], fls
+
+
+def test_force_control_holds_the_load(strip_mesh):
+    """Force control: the depth is a global unknown; the load is held to 1e-6 relative at every
+    step of the hold, the indenter creeps in, and the fluid support falls."""
+    prob = IndentationProblem(strip_mesh, Biphasic("small"), radius=R, thickness=1.5, order=1)
+    hist = LoadHistory(np.array([0.0, 1.0, 3.0]), np.array([0.0, 0.5, 0.5]))
+    tr = integrate(prob, hist, control="force", rtol=1e-2)
+    hold = tr.time >= 1.0
+    assert np.max(np.abs(tr.force[hold] / 0.5 - 1)) < 1e-6
+    ramp = (tr.time > 0.05) & (tr.time < 1.0)
+    assert np.max(np.abs(tr.force[ramp] / hist(tr.time[ramp]) - 1)) < 1e-6
+    assert np.all(np.diff(tr.delta[hold]) > 0)
+    fls = tr.fluid_force / np.where(tr.force > 0, tr.force, 1)
+    assert fls[hold][-1] < fls[hold][0]
+
+
+def test_slide_program_and_reciprocation():
+    p = parse_slide({"reciprocate": "4 mm", "speed": "4 mm/s", "cycles": 23, "start": "1 s"})
+    assert p.times[-1] == pytest.approx(93.0)
+    assert p(93.0) == 0.0 and p(2.0) == pytest.approx(4.0) and p(4.0) == pytest.approx(-4.0)
+    assert p.velocity(92.9) == pytest.approx(4.0)        # moving right at the end (Fig. 9)
+    assert p.max_speed == pytest.approx(4.0)
+    q = parse_slide([{"hold": "1 s"}, {"to": "4 mm", "over": "1 s"}, {"to": "-4 mm", "speed": "4 mm/s"}])
+    assert list(q.times) == [0.0, 1.0, 2.0, 4.0] and list(q.positions) == [0.0, 0.0, 4.0, -4.0]
+    assert parse_slide(q.to_program()) == q

@@ -3,7 +3,7 @@
 Each :class:`HiddenCase` is a small experiment (coarse mesh, short histories), a true model with
 one or more effects, the base model a user would start from, and the noise.  :func:`run_case`
 synthesises the data (true model, tight time tolerance), runs :func:`ngcart.improve.improve` from
-the base model and returns what the tests assert and the study tabulates: the rank and p-value of
+the base model with the built-in effect library as candidates and returns what the tests assert and the study tabulates: the rank and p-value of
 the hidden effect in the first diagnosis, rms/noise before and after, the effects added, and the
 recovery of the true parameters in units of their standard errors.
 """
@@ -19,12 +19,16 @@ from .setups import MeshOptions
 
 
 def experiment(kind: str, ramps, *, strain: float = 0.05, hold: float = 150.0, thickness: float = 1.0,
-               width: float = 3.0, strains=None) -> Experiment:
-    """Ramp-hold runs (ramp times ``ramps`` in s) to ``strain`` of the thickness (or per-run ``strains``)."""
+               width: float = 3.0, strains=None, unload: bool = False) -> Experiment:
+    """Ramp-hold runs (ramp times ``ramps`` in s) to ``strain`` of the thickness (or per-run
+    ``strains``); ``unload``: then back to zero at the same speed and hold again."""
     strains = strains or [strain] * len(ramps)
-    runs = tuple(Run(f"ramp {r:g} s to {100 * e:g} %", from_program(
-        [{"ramp": f"{e * thickness} mm", "over": f"{r} s"}, {"hold": f"{hold} s"}], "displacement"))
-        for r, e in zip(ramps, strains))
+
+    def program(r, e):
+        up = [{"ramp": f"{e * thickness} mm", "over": f"{r} s"}, {"hold": f"{hold} s"}]
+        return up + ([{"ramp": "0 mm", "over": f"{r} s"}, {"hold": f"{hold} s"}] if unload else [])
+    runs = tuple(Run(f"ramp {r:g} s to {100 * e:g} %" + (" and back" if unload else ""),
+                     from_program(program(r, e), "displacement")) for r, e in zip(ramps, strains))
     return Experiment(f"{kind} (hidden-effect case)", Specimen("axisymmetric", thickness, width),
                       Test(kind, "displacement"), runs)
 
@@ -51,6 +55,10 @@ class HiddenCase:
 
 CONFINED = experiment("confined-compression", (5.0, 50.0))
 UNCONFINED = experiment("unconfined-compression", (2.0, 20.0), hold=60.0)
+#: loading and unloading: tension-only fibrils go slack when the plug is unloaded faster than the
+#: fluid can flow back (lateral contraction); that asymmetry is their fingerprint.  Without the
+#: unloading, intrinsic viscoelasticity mimics fibrils closely (see EXTRA_CASES).
+UNCONFINED_UNLOAD = experiment("unconfined-compression", (2.0, 20.0), hold=60.0, unload=True)
 
 CASES = {c.name: c for c in (
     HiddenCase("strain_permeability (confined)", CONFINED, ("strain_permeability",),
@@ -59,8 +67,8 @@ CASES = {c.name: c for c in (
                dict(E=0.5, k0=0.02, depth_s=0.5), dict(E=0.4, k0=0.03)),
     HiddenCase("viscoelastic (confined)", CONFINED, ("viscoelastic",),
                dict(E=0.5, k0=0.02, g1=1.0, tau1=10.0), dict(E=0.4, k0=0.03)),
-    HiddenCase("fibrils (unconfined)", UNCONFINED, ("fibrils",),
-               dict(E=0.5, k0=0.02, K=3.0), dict(E=0.4, k0=0.03), noise=0.002,
+    HiddenCase("fibrils (unconfined, load and unload)", UNCONFINED_UNLOAD, ("fibrils",),
+               dict(E=0.5, k0=0.02, K=1.0), dict(E=0.4, k0=0.03), noise=0.002,
                options=MeshOptions(order=1, maxh=0.5)),
     HiddenCase("strain_permeability + depth_modulus (confined)", CONFINED,
                ("strain_permeability", "depth_modulus"),
@@ -70,9 +78,9 @@ CASES = {c.name: c for c in (
 
 #: study-only cases: harder ones that show the limits (not required to pass)
 EXTRA_CASES = {c.name: c for c in (
-    # weaker fibrils: intrinsic viscoelasticity mimics them at these two speeds; the score test
-    # ranks viscoelastic first and the refits decide (by AIC)
-    HiddenCase("fibrils weak, K = 1 MPa (unconfined)", UNCONFINED, ("fibrils",),
+    # loading only: intrinsic viscoelasticity (two branches) mimics the fibrils, the linearised
+    # score test ranks the two about equal, the refits decide (by AIC)
+    HiddenCase("fibrils (unconfined, loading only)", UNCONFINED, ("fibrils",),
                dict(E=0.5, k0=0.02, K=1.0), dict(E=0.4, k0=0.03), noise=0.002,
                options=MeshOptions(order=1, maxh=0.5)),
 )}
@@ -105,6 +113,12 @@ if indentation_available():
     CASES.update(INDENTATION_CASES)
 
 
+def builtin_effects() -> tuple:
+    """The effects shipped with ngcart (plugins a session registered are not part of the proofs)."""
+    from .effects import REGISTRY
+    return tuple(sorted(n for n, c in REGISTRY.items() if c.__module__.startswith("ngcart.effects.")))
+
+
 def synthetic(case: HiddenCase, *, seed: int | None = None, truth_model=None):
     """The case's synthetic experiment (``truth_model``: a Biphasic to use instead of the truth)."""
     from .model import Biphasic
@@ -129,7 +143,7 @@ def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
     data = synthetic(case, seed=seed)
     t0 = time.perf_counter()
     bank = ForwardBank(data, case.options, rtol=case.rtol)
-    imp = improve(data, base_spec(case), bank=bank, log=log)
+    imp = improve(data, base_spec(case), bank=bank, candidates=builtin_effects(), log=log)
     wall = time.perf_counter() - t0
     first = imp.stages[0].diagnosis
     ranks = {c.effect: (c.rank, c.p_value) for c in first.candidates}

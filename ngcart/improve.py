@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass, field
 
 from .diagnosis import ALPHA, diagnose
+from .errors import SolverError
 from .fitting import fit as _fit
 
 FAR = 2.0
@@ -99,7 +100,8 @@ class Improvement:
                          + (f"  [about as good: {', '.join(a['effect'] for a in s.ambiguous)}]"
                             if s.ambiguous else ""))
         for t in self.tried:
-            lines.append(f"    tried + {t['effect']}: AIC {t['aic']:.1f} not lower -> not added")
+            lines.append(f"    tried + {t['effect']}: " + (f"AIC {t['aic']:.1f} not lower" if t["aic"] is not None
+                                                          else f"refit failed ({t['error']})") + " -> not added")
         lines.append(f"[[Final]] effects {list(self.final.fit.effects) or 'none'}: verdict {self.verdict}")
         lines.append(f"    {self.explanation}")
         lines.append(self.final.fit.report())
@@ -183,8 +185,17 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
             free_new = free_for(cur.fit, cand)
             note(f"refit with + {cand.effect} (predicted rms/noise {cand.predicted_rms_over_noise:.3f}, "
                  f"start {', '.join(f'{k}={v:.3g}' for k, v in cand.estimate.items())}, free {', '.join(free_new)})")
-            f2 = cur.fit.refit(add=cand.effect, start=dict(cand.estimate), free=free_new,
-                               alternatives=[cand.adjusted], **fit_kw)
+            # start points: the linearised estimate (with and without the fitted parameters'
+            # re-adjustment), and a tenth of the way from the null (where the solver surely runs)
+            timid = {k: cand.null[k] + 0.1 * (v - cand.null[k]) for k, v in cand.estimate.items()}
+            try:
+                f2 = cur.fit.refit(add=cand.effect, start=dict(cand.estimate), free=free_new,
+                                   alternatives=[cand.adjusted, timid], **fit_kw)
+            except SolverError as e:
+                tried.append({"stage": len(stages), "effect": cand.effect, "aic": None,
+                              "rms_over_noise": None, "error": str(e)})
+                note(f"  + {cand.effect}: the refit failed ({e}): not added")
+                continue
             results.append((cand, f2))
             if f2.aic >= cur.fit.aic:
                 tried.append({"stage": len(stages), "effect": cand.effect, "aic": f2.aic,

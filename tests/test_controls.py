@@ -15,7 +15,7 @@ import ngcart.effects  # noqa: F401
 from ngcart.diagnosis import diagnose
 from ngcart.effects import REGISTRY, Effect
 from ngcart.fitting import fit
-from ngcart.hidden import HiddenCase, base_spec, experiment, synthetic
+from ngcart.hidden import HiddenCase, base_spec, builtin_effects, experiment, synthetic
 from ngcart.improve import improve
 from ngcart.model import Biphasic
 from ngcart.parameters import Param
@@ -28,7 +28,7 @@ BASE = HiddenCase("base model", experiment("confined-compression", (5.0, 50.0)),
 def verdict_on_base_data(seed):
     data = synthetic(BASE, seed=seed)
     res = fit(data, base_spec(BASE), bank=ForwardBank(data, BASE.options, rtol=BASE.rtol))
-    return diagnose(res)
+    return diagnose(res, candidates=builtin_effects())
 
 
 def test_base_model_data_give_the_verdict_noise():
@@ -66,7 +66,8 @@ def test_physics_outside_the_library_ends_unexplained():
                       (), dict(E=0.5, k0=0.02), dict(E=0.4, k0=0.03))
     truth = Biphasic("small", (CompressionStiffening(),), E=0.5, k0=0.02, beta=20.0)
     data = synthetic(case, truth_model=truth)
-    imp = improve(data, base_spec(case), bank=ForwardBank(data, case.options, rtol=case.rtol))
+    imp = improve(data, base_spec(case), bank=ForwardBank(data, case.options, rtol=case.rtol),
+                  candidates=builtin_effects())
     assert imp.verdict == "unexplained", imp.report()
     assert imp.final.diagnosis.where["systematic"]
     assert imp.final.fit.rms_over_noise > 2

@@ -1,10 +1,21 @@
 """The README's main example: `ngcart demo --quick` finds the hidden effect and writes its files."""
 import json
 
+import pytest
+
 from ngcart.cli import main
+from ngcart.effects import REGISTRY
+from ngcart.hidden import builtin_effects
 
 
-def test_demo_quick_finds_the_hidden_effect(tmp_path, capsys):
+@pytest.fixture
+def builtin_library(monkeypatch):
+    """Only the shipped effects (a plugin another test registered must not take part)."""
+    for name in set(REGISTRY) - set(builtin_effects()):
+        monkeypatch.delitem(REGISTRY, name)
+
+
+def test_demo_quick_finds_the_hidden_effect(tmp_path, capsys, builtin_library):
     assert main(["demo", "--out", str(tmp_path), "--quick"]) == 0
     out = capsys.readouterr().out
     assert "error at each stage" in out and "+ strain_permeability" in out

@@ -4,7 +4,9 @@ import pytest
 
 from ngcart.hidden import INDENTATION_CASES, indentation_available, problems, run_case
 
-pytestmark = pytest.mark.skipif(not indentation_available(), reason="indentation is not available yet")
+# a full fit/diagnose/improve loop of indentation runs at three speeds takes minutes: slow suite
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(not indentation_available(), reason="indentation is not available yet")]
 
 
 @pytest.mark.parametrize("name", sorted(INDENTATION_CASES))

@@ -5,6 +5,8 @@ import textwrap
 import pytest
 
 from ngcart.cli import main
+from ngcart.effects import REGISTRY
+from ngcart.hidden import builtin_effects
 
 PROGRAM = """
 name = "plug"
@@ -41,6 +43,13 @@ free = ["E", "k0"]
 MESH = ["--order", "1", "--layers", "6"]
 
 
+@pytest.fixture
+def builtin_library(monkeypatch):
+    """Only the shipped effects (a plugin another test registered must not take part)."""
+    for name in set(REGISTRY) - set(builtin_effects()):
+        monkeypatch.delitem(REGISTRY, name)
+
+
 def run(capsys, *argv):
     code = main([str(a) for a in argv])
     out, err = capsys.readouterr()
@@ -64,7 +73,7 @@ def test_synth_writes_an_experiment_with_program_and_data(synthetic):
     assert (synthetic / "data" / "truth_model.toml").is_file()
 
 
-def test_fit_then_diagnose_the_fitted_model(synthetic, capsys):
+def test_fit_then_diagnose_the_fitted_model(synthetic, capsys, builtin_library):
     d = synthetic
     code, out, err = run(capsys, "fit", d / "data" / "experiment.toml", "--model", d / "base.toml",
                          "--out", d / "fit", "--rtol", "1e-3", "--quiet", *MESH)
@@ -77,12 +86,12 @@ def test_fit_then_diagnose_the_fitted_model(synthetic, capsys):
                          "--quiet", *MESH)
     assert code == 0, err
     dx = json.loads((d / "dx" / "diagnosis.json").read_text())
-    assert dx["verdict"] == "noise" and len(dx["candidates"]) == 4
+    assert dx["verdict"] == "noise" and {c["effect"] for c in dx["candidates"]} == set(builtin_effects())
     assert dx["rms_over_noise"] == pytest.approx(doc["rms_over_noise"], rel=1e-6)   # no refit
     assert (d / "dx" / "diagnosis_slow.png").is_file() and "[[Verdict]] noise" in out
 
 
-def test_improve_on_base_model_data_stops_at_stage_0(synthetic, capsys):
+def test_improve_on_base_model_data_stops_at_stage_0(synthetic, capsys, builtin_library):
     d = synthetic
     code, out, err = run(capsys, "improve", d / "data" / "experiment.toml", "--model", d / "base.toml",
                          "--out", d / "imp", "--rtol", "1e-3", *MESH)

@@ -61,7 +61,7 @@ import numpy as np
 import ngsolve as ngs
 from ngsolve import (BND, CF, SEGM, BilinearForm, BoundaryFromVolumeCF, Det, GridFunction, H1,
                      IfPos, IntegrationRule, Inv, NumberSpace, Parameter, Variation, VectorH1, ds,
-                     sqrt, x, y)
+                     dx, sqrt, x, y)
 
 from ..kinematics import displacement_gradient
 from ..slide import STATIONARY, SlidePath
@@ -220,6 +220,14 @@ class IndentationProblem:
         self.theta, self.c1, self.c2, self.dt = fc.theta, fc.c1, fc.c2, fc.dt
         a = BilinearForm(self.X)
         add_biphasic_terms(a, fc, self._compiled)
+        # the Jacobian in parts (see assemble_jacobian): solid (theta-free), Darcy per unit
+        # theta, and the surface terms that switch with the contact state
+        terms = fc.terms
+        self.a_solid, self.a_darcy, self.a_bnd = (BilinearForm(self.X) for _ in range(3))
+        self.a_solid += Variation(self._compiled(terms["energy"]) * dx)
+        for term in terms["residuals"]:
+            self.a_solid += self._compiled(term) * dx
+        self.a_darcy += self._compiled(terms["darcy"]) * dx
         g, n = self.gap(u, d)
         dsg = ds(self.top, bonus_intorder=self.bonus)
         f_load = self.load / self.top_length
@@ -230,12 +238,12 @@ class IndentationProblem:
             chi = IfPos(self._indicator_arg(ua, la, da), 1.0, 0.0)
             work = -lam * (n[0] * v[0] + n[1] * v[1] + n[1] * e) - f_load * e
             ncp = (lam / c - (lam / c - g) * chi) * mu
-            a += self._compiled(work + ncp) * self.ds_contact
+            contact = self._compiled(work + ncp) * self.ds_contact
             ind_implicit = self._contact_arg(ua, la, da)
         else:
             self.ds_contact = dsg
             energy = 0.5 * self.eps * IfPos(-g, g * g, 0) - f_load * d
-            a += Variation(self._compiled(energy) * dsg)
+            contact = Variation(self._compiled(energy) * dsg)
             ind_implicit = -g
         if self.seal == "implicit":
             cs_top = IfPos(ind_implicit, 0, self.c_free)
@@ -244,10 +252,16 @@ class IndentationProblem:
             cs_top = IfPos(self._contact_arg(us, ls, dss), 0, self.c_free)
         else:
             cs_top = self.c_free
-        a += self._compiled(-fc.theta * cs_top * p * q) * dsg
+        seep_top = self._compiled(-fc.theta * cs_top * p * q) * dsg
+        for form in (a, self.a_bnd):
+            form += contact
+            form += seep_top
         if self.sides:
-            a += self._compiled(-fc.theta * self.c_free * p * q) * ds(self.sides)
+            seep_sides = self._compiled(-fc.theta * self.c_free * p * q) * ds(self.sides)
+            a += seep_sides
+            self.a_darcy += seep_sides
         self.a = a
+        self._jac = None
         # observables on the solution
         uh, ph, lh, dh = self._split(self.gf.components)
         gh, nh = self.gap(uh, dh)
@@ -268,6 +282,59 @@ class IndentationProblem:
 
     def _integrate(self, cf, measure) -> float:
         return ngs.Integrate(cf * measure, self.mesh)
+
+    def assemble_jacobian(self, refresh: bool = False) -> bool:
+        """Write the Newton tangent at the current state into ``self.a.mat``.
+
+        J = J_solid + theta J_darcy + J_surface: the surface part (contact, switched seepage;
+        boundary elements only, cheap) is assembled every time; the volume parts are reused
+        from the last ``refresh`` (lagged; exact for a linear model) and re-assembled when
+        ``refresh`` is set, when none exist yet or when the model's parameters changed.
+        Returns True when the volume parts were (re)assembled at this state."""
+        x = self.gf.vec
+        if self._jac is None:
+            self.a.AssembleLinearization(x)             # the full sparsity pattern
+            cols = np.asarray(self.a.mat.CSR()[1]).astype(np.int64)
+            ptr = np.asarray(self.a.mat.CSR()[2]).astype(np.int64)
+            rows = np.repeat(np.arange(len(ptr) - 1), np.diff(ptr))
+            self._jac = {"keys": rows.astype(np.int64) * self.X.ndof + cols, "maps": {}}
+        jac = self._jac
+        key = tuple(self.model.values.values())
+        fresh = refresh or "S" not in jac or jac.get("values") != key
+        if fresh:
+            theta = self.theta.Get()
+            jac["S"] = self._assembled(self.a_solid, "S")
+            self.theta.Set(1.0)
+            try:
+                jac["D"] = self._assembled(self.a_darcy, "D")
+            finally:
+                self.theta.Set(theta)
+            jac["values"] = key
+        B = self._assembled(self.a_bnd, "B")
+        maps = jac["maps"]
+        vals = self.a.mat.AsVector().FV().NumPy()
+        vals[:] = 0.0
+        vals[maps["S"]] += jac["S"]
+        vals[maps["D"]] += self.theta.Get() * jac["D"]
+        vals[maps["B"]] += B
+        return fresh
+
+    def _assembled(self, form, name):
+        """Assemble ``form``'s linearisation; its values (a copy) and, first time, its map
+        into the full matrix's nonzeros."""
+        form.AssembleLinearization(self.gf.vec)
+        vals, cols, ptr = (np.asarray(v) for v in form.mat.CSR())
+        maps = self._jac["maps"]
+        if name not in maps:
+            cols, ptr = cols.astype(np.int64), ptr.astype(np.int64)
+            rows = np.repeat(np.arange(len(ptr) - 1), np.diff(ptr))
+            keys = rows.astype(np.int64) * self.X.ndof + cols
+            pos = np.searchsorted(self._jac["keys"], keys)
+            if not np.array_equal(self._jac["keys"][np.minimum(pos, len(self._jac["keys"]) - 1)],
+                                  keys):
+                raise RuntimeError(f"the {name} part of the Jacobian is not in the full pattern")
+            maps[name] = pos
+        return vals.copy()
 
     def make_newton(self, tol: float):
         """The nonlinear solver the stepper uses for this device."""
@@ -499,25 +566,43 @@ class IndentationProblem:
 
 class ActiveSetNewton(Newton):
     """Semi-smooth Newton for the collocated contact conditions, as a primal-dual active-set
-    loop: the active set chi is frozen at the start state, the (then smooth) system is solved
-    by the base Newton, chi is re-evaluated from the solution, and so on until it is
-    unchanged; a node at the switch is accepted when its violation is below
-    ``problem.contact_tol`` (relative to the block scales).  A repeated active set (cycle)
-    ends the loop with the least-violating state if that is below 100 x contact_tol."""
+    loop: the active set chi is frozen at the start state, the (then smooth) system is solved,
+    chi is re-evaluated from the solution, and so on until it is unchanged; a node at the
+    switch is accepted when its violation is below ``problem.contact_tol`` (relative to the
+    block scales).  A repeated active set (cycle) ends the loop with the least-violating state
+    if that is below 100 x contact_tol.
 
-    def __init__(self, problem, *, tol: float = 1e-9, maxit: int = 20, max_updates: int = 12,
+    The inner solves are chord (modified Newton) iterations with the tangent of
+    :meth:`IndentationProblem.assemble_jacobian`: one factorisation per solve, the volume parts
+    lagged (re-assembled only when the contraction of the corrections exceeds ``rho_refresh``,
+    i.e. when the lag shows); the factorisation is refreshed in place (the solver's symbolic
+    analysis is reused).  Convergence: scaled max-norm correction < tol, as in :class:`Newton`.
+    """
+
+    #: contraction of successive corrections above which the lagged volume tangent is renewed
+    RHO_REFRESH = 0.05
+
+    def __init__(self, problem, *, tol: float = 1e-9, maxit: int = 25, max_updates: int = 12,
                  **kw):
         super().__init__(problem, tol=tol, maxit=maxit, **kw)
         self.linear = False
         self.max_updates = max_updates
         self._inv = None
+        self._exact = False
+        self.refreshes = 0
 
-    def _factorise(self, free, key):
-        """Refactor in place: the sparsity (and so the solver's symbolic analysis, 80 % of a
-        PARDISO factorisation at 4k-10k dofs) is the same at every iteration."""
-        a, vec = self.problem.a, self.problem.gf.vec
+    # -- linear algebra ---------------------------------------------------------------------
+    def _factor(self, free, *, refresh=False, exact=False):
+        """Factorise the tangent at the current state (in place when the pattern is known)."""
+        prob = self.problem
+        a = prob.a
         t0 = time.perf_counter()
-        a.AssembleLinearization(vec)
+        if exact:
+            a.AssembleLinearization(prob.gf.vec)
+            fresh = True
+        else:
+            fresh = prob.assemble_jacobian(refresh=refresh)
+        self.refreshes += int(fresh)
         t1 = time.perf_counter()
         if self._inv is not None and self._inv[0] is free and self._inv[2] is a.mat:
             inv = self._inv[1]
@@ -528,7 +613,73 @@ class ActiveSetNewton(Newton):
         self.timers.assembly += t1 - t0
         self.timers.factorisation += time.perf_counter() - t1
         self.total_factorisations += 1
+        self._exact = fresh
         return inv
+
+    def _factorise(self, free, key):          # the base class's hook (unused by solve below)
+        return self._factor(free)
+
+    @property
+    def last_inverse(self):
+        """The factorised tangent at the converged state (re-assembled exactly if the last one
+        was lagged): the tangent-linear sensitivities need the exact tangent."""
+        if not self._exact and self._inv is not None:
+            self._factor(self._inv[0], exact=True)
+        return self._inv[1] if self._inv is not None else None
+
+    @last_inverse.setter
+    def last_inverse(self, value):
+        pass
+
+    # -- iteration --------------------------------------------------------------------------
+    def _inner(self, free, scales) -> NewtonReport:
+        prob = self.problem
+        x = prob.gf.vec
+        xn = x.FV().NumPy()
+        free_np = self._free_mask(free)
+        rep = NewtonReport(converged=False)
+        rnorm = self.residual(x, free_np)
+        inv, refresh, prev = None, False, None
+        for it in range(1, self.maxit + 1):
+            rep.residuals.append(rnorm)
+            if not math.isfinite(rnorm):
+                rep.reason = "residual is not finite"
+                return rep
+            if inv is None:
+                inv = self._factor(free, refresh=refresh)
+                rep.factorisations += 1
+                prev = None
+            t0 = time.perf_counter()
+            self.du.data = inv * self.res
+            self.timers.solve += time.perf_counter() - t0
+            dun = self.du.FV().NumPy()
+            if not np.all(np.isfinite(dun)):
+                rep.reason = "singular or ill-conditioned tangent (correction not finite)"
+                return rep
+            corr = max(np.max(np.abs(dun[blk]), initial=0.0) / scales[name]
+                       for name, blk in prob.blocks.items())
+            rep.corrections.append(corr)
+            alpha, x0 = 1.0, xn.copy()
+            for _ in range(8):
+                xn[:] = x0 - alpha * dun
+                new_norm = self.residual(x, free_np)
+                if math.isfinite(new_norm) and (new_norm < rnorm or corr < 100 * self.tol):
+                    break
+                alpha /= 2
+            rnorm = new_norm
+            rep.iterations = it
+            if corr * alpha < self.tol and alpha == 1.0:
+                rep.residuals.append(rnorm)
+                rep.converged = True
+                return rep
+            # slow contraction (or a damped step): renew the tangent at this iterate, with
+            # freshly assembled volume parts
+            if alpha < 1.0 or (prev is not None and corr > self.RHO_REFRESH * prev):
+                inv, refresh = None, True
+            else:
+                prev = corr
+        rep.reason = f"no convergence in {self.maxit} iterations (last correction {corr:.2e})"
+        return rep
 
     def solve(self, free, *, scales: dict, key=None) -> NewtonReport:
         prob = self.problem
@@ -537,7 +688,7 @@ class ActiveSetNewton(Newton):
         seen = {frozen.tobytes()}
         best = None
         for k in range(self.max_updates + 1):
-            rep = super().solve(free, scales=scales, key=None)
+            rep = self._inner(free, scales)
             total.iterations += rep.iterations
             total.residuals += rep.residuals
             total.corrections += rep.corrections

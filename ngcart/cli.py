@@ -56,14 +56,20 @@ def _rtol(text: str) -> float:
     return v
 
 
-def _order(text: str) -> int:
-    try:
-        k = int(text)
-    except ValueError:
-        k = 0
-    if k < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a polynomial order >= 1")
-    return k
+def _positive_int(what: str):
+    """argparse type: an integer >= 1 (``what`` names it in the message)."""
+    def parse(text: str) -> int:
+        try:
+            k = int(text)
+        except ValueError:
+            k = 0
+        if k < 1:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what} >= 1")
+        return k
+    return parse
+
+
+_order = _positive_int("a polynomial order")
 
 
 # ----------------------------------------------------------------------------- simulate

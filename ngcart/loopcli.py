@@ -8,24 +8,9 @@ import argparse
 from pathlib import Path
 
 
-def _rtol(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = -1.0
-    if not 0 < v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a relative tolerance in (0, 1)")
-    return v
+from .cli import _positive_int, _rtol  # noqa: E402  (shared argparse types)
 
-
-def _layers(text: str) -> int:
-    try:
-        k = int(text)
-    except ValueError:
-        k = 0
-    if k < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of layers >= 1")
-    return k
+_layers = _positive_int("a number of layers")
 
 
 def _mesh_args(p, rtol: float = 3e-4):

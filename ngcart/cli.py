@@ -214,8 +214,9 @@ def cmd_depth_profile(args) -> int:
     return 0
 
 
-# Later subcommands (fit, diagnose, improve, demo, synth) go here, each as an
-# _add_<name>(sub) that registers its parser with set_defaults(func=cmd_<name>), plus cmd_<name>(args).
+# Subcommands: each an _add_<name>(sub) that registers its parser with set_defaults(func=cmd_<name>),
+# plus cmd_<name>(args).  The measurement loop's (fit, diagnose, improve, synth, demo) live in
+# ngcart.loopcli and are appended by _commands().
 COMMANDS = (_add_simulate, _add_effects, _add_depth_profile)
 
 

@@ -157,6 +157,7 @@ def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
     return {"case": case.name, "improvement": imp, "ranks": ranks,
             "rank": {e: ranks.get(e, (None, None))[0] for e in case.expected},
             "p_value": {e: ranks.get(e, (None, None))[1] for e in case.expected},
+            "log10_p": {c.effect: c.log10_p for c in first.candidates if c.effect in case.expected},
             "before": imp.stages[0].fit.rms_over_noise, "after": final.rms_over_noise,
             "added": [s.added for s in imp.stages[1:] if s.accepted], "verdict": imp.verdict,
             "recovery": recovery, "wall_time": wall}

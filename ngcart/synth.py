@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .experiment import Experiment, Measured, Run, write_experiment
+from .experiment import Experiment, Measured, write_experiment
 from .fitting import _structure
 from .model import Biphasic
 from .setups import MeshOptions

@@ -7,7 +7,8 @@ added, the recovery of the true parameters (largest |fitted - true| / stderr) an
 EXTRA_CASES (harder, study only) follow the required ones.  With --seeds N every case is repeated over N noise seeds (pass rate).  --controls adds the
 false-positive rate of the verdict on base-model data over --control-seeds seeds.
 
-    python studies/hidden_effect_study.py [--seeds 1] [--controls] [--control-seeds 40] [--json out.json]
+    python studies/hidden_effect_study.py [--seeds 1] [--only TEXT] [--controls] [--control-seeds 40]
+                                          [--json out.json]
 """
 from __future__ import annotations
 
@@ -21,10 +22,12 @@ from ngcart.hidden import CASES, EXTRA_CASES, problems, run_case
 
 def row(r, case):
     rank = ", ".join(f"{e}: {r['rank'][e]}" for e in case.expected)
+    lg = max(r["log10_p"].values(), default=0.0)
     p = max(v for v in r["p_value"].values())
+    p = f"{p:.1e}" if p > 0 else f"1e{lg:.0f}"
     zmax = max((abs(v["z"]) for v in r["recovery"].values()), default=float("nan"))
     worst = max(r["recovery"], key=lambda n: abs(r["recovery"][n]["z"]))
-    return (f"| {case.name} | {rank} | {p:.1e} | {r['before']:.2f} -> {r['after']:.2f} | "
+    return (f"| {case.name} | {rank} | {p} | {r['before']:.2f} -> {r['after']:.2f} | "
             f"{', '.join(r['added']) or '-'} | {zmax:.2f} ({worst}) | {r['wall_time']:.0f} s | "
             f"{'yes' if not problems(r, case) else 'NO: ' + '; '.join(problems(r, case))} |")
 
@@ -35,12 +38,15 @@ def main():
     ap.add_argument("--controls", action="store_true")
     ap.add_argument("--control-seeds", type=int, default=40)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--only", default=None, help="run only the cases whose name contains this text")
     args = ap.parse_args()
     print("| case | rank of hidden effect(s) | largest p | rms/noise before -> after | added | "
           "max abs z (param) | wall | passes |")
     print("|---|---|---|---|---|---|---|---|")
     out = []
     for case in list(CASES.values()) + list(EXTRA_CASES.values()):
+        if args.only and args.only not in case.name:
+            continue
         for k in range(args.seeds):
             r = run_case(case, seed=case.seed + k)
             print(row(r, case), flush=True)

@@ -153,3 +153,32 @@ def test_slide_program_and_reciprocation():
     q = parse_slide([{"hold": "1 s"}, {"to": "4 mm", "over": "1 s"}, {"to": "-4 mm", "speed": "4 mm/s"}])
     assert list(q.times) == [0.0, 1.0, 2.0, 4.0] and list(q.positions) == [0.0, 0.0, 4.0, -4.0]
     assert parse_slide(q.to_program()) == q
+
+
+def test_resume_gives_the_same_result(strip_mesh, tmp_path):
+    """A run stopped after 12 steps and resumed from its checkpoint (every 5 steps) ends with
+    the same trajectory and the same recorded outputs as an uninterrupted run."""
+    from ngcart.experiment import Run
+    from ngcart.longrun import checkpoint_path, run_long
+    from ngcart.outputs import IndentationRecorder
+    run = Run("ramp and hold", _ramp(hold=0.5))
+
+    def fresh():
+        return IndentationProblem(strip_mesh, Biphasic("small"), radius=R, thickness=1.5,
+                                  order=1), IndentationRecorder()
+    prob, rec = fresh()
+    full = run_long(prob, run, "displacement", out=tmp_path / "a", rtol=1e-2, checkpoint_steps=5,
+                    recorder=rec, progress=False)
+    prob2, rec2 = fresh()
+    with pytest.raises(KeyboardInterrupt):
+        run_long(prob2, run, "displacement", out=tmp_path / "b", rtol=1e-2, checkpoint_steps=5,
+                 recorder=rec2, progress=False, stop_after_steps=12)
+    assert checkpoint_path(tmp_path / "b", run).is_file()
+    prob3, rec3 = fresh()
+    resumed = run_long(prob3, run, "displacement", out=tmp_path / "b", rtol=1e-2,
+                       checkpoint_steps=5, recorder=rec3, progress=False, resume=True)
+    assert np.array_equal(full.time, resumed.time)
+    np.testing.assert_allclose(resumed.force, full.force, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(rec3.table()["fluid_load_support"], rec.table()["fluid_load_support"],
+                               rtol=1e-10, atol=1e-14)
+    assert not checkpoint_path(tmp_path / "b", run).exists()      # removed after completion

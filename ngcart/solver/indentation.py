@@ -157,7 +157,12 @@ class IndentationProblem:
         self.delta_dof = int(offs[-2])
         self.top_length = ngs.Integrate(CF(1), mesh, BND, definedon=mesh.Boundaries(top))
         self._force_control = False
-        self._lobatto_xy = self._surface_points()
+        self._lobatto_xy = self._surface_points(lobatto_points(order + 1)[0], unique=True)
+        # Gauss rule of the switched seepage and of the fluid load support: the sealed set is
+        # checked at exactly these points
+        self._seal_rule = IntegrationRule(SEGM, 2 * order + 2 + contact_bonus_order)
+        self._seal_xy = self._surface_points(np.array([p[0] for p in self._seal_rule.points]),
+                                             unique=False)
         self.stats = {"active_set_updates": 0, "degenerate_accepts": 0}
         self._build_forms()
 
@@ -196,9 +201,9 @@ class IndentationProblem:
         g, _ = self.gap(u, d)
         return -g
 
-    def _surface_points(self):
-        """Reference coordinates of the Gauss-Lobatto points of the top segments (unique)."""
-        s, _ = lobatto_points(self.order + 1)
+    def _surface_points(self, s, unique: bool):
+        """Reference coordinates of the points with segment coordinates ``s`` on every top
+        segment, sorted by x (shared end points once when ``unique``)."""
         coords = self.mesh.ngmesh.Coordinates()
         pts = []
         for seg in self.mesh.ngmesh.Elements1D():
@@ -206,8 +211,10 @@ class IndentationProblem:
                 continue
             a, b = (coords[p.nr - 1, :2] for p in seg.vertices)
             pts.extend(a + t * (b - a) for t in s)
-        pts = np.unique(np.round(np.array(pts), 12), axis=0)
-        return pts[np.argsort(pts[:, 0])]
+        pts = np.array(pts)
+        if unique:
+            pts = np.unique(np.round(pts, 12), axis=0)
+        return pts[np.argsort(pts[:, 0], kind="stable")]
 
     # -- forms ------------------------------------------------------------------------------
     def _build_forms(self):
@@ -217,6 +224,16 @@ class IndentationProblem:
         fc = FormContext(self.mesh, self.model, self.order, False, self.thickness,
                          u, p, v, q, self.u_hist, state=self.gf.components[0])
         self.fc = fc
+        # remember the effects' internal-variable fields (checkpoints store them)
+        self._fields = []
+        make_field = fc.history_field
+
+        def history_field(*args, **kw):
+            gf = make_field(*args, **kw)
+            self._fields.append(gf)
+            return gf
+
+        fc.history_field = history_field
         self.theta, self.c1, self.c2, self.dt = fc.theta, fc.c1, fc.c2, fc.dt
         a = BilinearForm(self.X)
         add_biphasic_terms(a, fc, self._compiled)
@@ -229,7 +246,7 @@ class IndentationProblem:
             self.a_solid += self._compiled(term) * dx
         self.a_darcy += self._compiled(terms["darcy"]) * dx
         g, n = self.gap(u, d)
-        dsg = ds(self.top, bonus_intorder=self.bonus)
+        dsg = ds(self.top, intrules={SEGM: self._seal_rule})
         f_load = self.load / self.top_length
         if self.contact == "lagrange":
             self.ds_contact = ds(self.top, intrules={SEGM: lobatto_rule(self.order + 1)})
@@ -397,21 +414,35 @@ class IndentationProblem:
             self._gf_scratch = GridFunction(self.X)
         return self._gf_scratch
 
+    def seal_status(self):
+        """(lam, sealed) at the Gauss points of the switched seepage (contact="lagrange")."""
+        if self.contact != "lagrange" or self.seal != "implicit":
+            return np.zeros(0), np.zeros(0, dtype=bool)
+        xy = self._seal_xy
+        pts = self.mesh(xy[:, 0], xy[:, 1], VOL_or_BND=BND)
+        lam = np.asarray(self.gf.components[2](pts)).ravel()
+        return lam, lam > self._lam_floor.Get()
+
     def freeze_active_set(self):
-        """Freeze chi (and the implicit seal) at the current state; returns the active flags."""
+        """Freeze chi and the implicit seal at the current state; returns the active flags
+        (collocation points, then seal points)."""
         self.state_act.vec.data = self.gf.vec
-        self._frozen = self.point_status()[2]
+        self._frozen = np.concatenate([self.point_status()[2], self.seal_status()[1]])
         return self._frozen
 
     def active_set_check(self, scales):
-        """(consistent, violation, new active flags) of the current solution against the
-        frozen active set: violation = max(tension on active points / l-scale, penetration on
-        inactive points / u-scale)."""
+        """(consistent, violation, new flags) of the current solution against the frozen sets:
+        violation = max(tension on active points / l-scale, penetration on inactive points /
+        u-scale, |lam| / l-scale at seal points that changed)."""
         lam, g, active = self.point_status()
-        frozen = self._frozen
+        lam_s, sealed = self.seal_status()
+        n = active.size
+        frozen, frozen_seal = self._frozen[:n], self._frozen[n:]
         tension = np.max(-lam[frozen], initial=0.0) / scales["l"]
         penetration = np.max(-g[~frozen], initial=0.0) / scales["u"]
-        return bool(np.array_equal(active, frozen)), max(tension, penetration), active
+        flip = np.max(np.abs(lam_s[sealed != frozen_seal]), initial=0.0) / scales["l"]
+        new = np.concatenate([active, sealed])
+        return bool(np.array_equal(new, self._frozen)), max(tension, penetration, flip), new
 
     # -- time step control ------------------------------------------------------------------
     def max_step(self, t: float) -> float:
@@ -550,6 +581,38 @@ class IndentationProblem:
         for fn in self.fc.reset_callbacks:
             fn()
 
+    def state_dict(self) -> dict:
+        """Everything that evolves during a run (for checkpoints)."""
+        return {"x": self.gf.vec.FV().NumPy().copy(),
+                "u_hist": [g.vec.FV().NumPy().copy() for g in self.u_hist],
+                "act": self.state_act.vec.FV().NumPy().copy(),
+                "seal": self.state_seal.vec.FV().NumPy().copy(),
+                "fields": [g.vec.FV().NumPy().copy() for g in self._fields],
+                "xc": self.xc.Get(), "eps": self.eps.Get(), "stats": dict(self.stats),
+                "ndof": self.ndof}
+
+    def load_state(self, state: dict):
+        if int(state["ndof"]) != self.ndof:
+            raise ValueError(f"the checkpoint has {state['ndof']} dofs, the problem {self.ndof}")
+        self.gf.vec.FV().NumPy()[:] = state["x"]
+        for g, v in zip(self.u_hist, state["u_hist"]):
+            g.vec.FV().NumPy()[:] = v
+        self.state_act.vec.FV().NumPy()[:] = state["act"]
+        self.state_seal.vec.FV().NumPy()[:] = state["seal"]
+        for g, v in zip(self._fields, state["fields"]):
+            g.vec.FV().NumPy()[:] = v
+        self.xc.Set(float(state["xc"]))
+        self.eps.Set(float(state["eps"]))
+        self.stats = dict(state["stats"])
+        self.invalidate_jacobian()
+
+    def invalidate_jacobian(self):
+        """Forget the lagged volume tangent: the next factorisation assembles it afresh (called
+        at checkpoints, so that a resumed run repeats the uninterrupted one exactly)."""
+        if self._jac is not None:
+            for k in ("S", "D", "values"):
+                self._jac.pop(k, None)
+
     def set_path(self, path: SlidePath | None):
         """Use this horizontal path of the indenter centre for the next runs."""
         self.path = path or STATIONARY
@@ -581,10 +644,25 @@ class ActiveSetNewton(Newton):
 
     #: contraction of successive corrections above which the lagged volume tangent is renewed
     RHO_REFRESH = 0.05
+    #: scaled correction above which the active set is re-evaluated after a Newton iteration
+    SSN_SWITCH = 1e-3
+
+    def _reselect(self) -> bool:
+        """Re-freeze the active set at the current iterate; True if it changed."""
+        prob = self.problem
+        old = prob._frozen
+        new = prob.freeze_active_set()
+        changed = not np.array_equal(old, new)
+        prob.stats["active_set_updates"] += int(changed)
+        return changed
 
     def __init__(self, problem, *, tol: float = 1e-9, maxit: int = 25, max_updates: int = 12,
-                 **kw):
-        super().__init__(problem, tol=tol, maxit=maxit, **kw)
+                 solver: str | None = None, **kw):
+        # UMFPACK by default: PARDISO's solve phase (iterative refinement on these contact
+        # saddle-point matrices) is 4-5x slower, which the chord iterations pay every time
+        # (measured CPU per run: 17.6 s vs 34.7 s at 4k dofs, 19 s vs 34 s at 13k)
+        solver = solver or getattr(problem, "solver", None) or "umfpack"
+        super().__init__(problem, tol=tol, maxit=maxit, solver=solver, **kw)
         self.linear = False
         self.max_updates = max_updates
         self._inv = None
@@ -608,6 +686,8 @@ class ActiveSetNewton(Newton):
             inv = self._inv[1]
             inv.Update()
         else:
+            # (PARDISO without iterative refinement solves 3x faster but then stalls the chord
+            # iterations on some contact states: measured 30 step cut-backs in a 20 s run)
             inv = a.mat.Inverse(free, inverse=self.solver)
             self._inv = (free, inv, a.mat)
         self.timers.assembly += t1 - t0
@@ -671,6 +751,21 @@ class ActiveSetNewton(Newton):
             if corr * alpha < self.tol and alpha == 1.0:
                 rep.residuals.append(rnorm)
                 rep.converged = True
+                return rep
+            # semi-smooth phase: while the corrections are large, re-evaluate the active set
+            # after every iteration (classical semi-smooth Newton); once they are small it stays
+            # frozen and the iteration is smooth (the outer loop checks the final set)
+            if corr > self.SSN_SWITCH and self._reselect():
+                rnorm = self.residual(x, free_np)
+                inv, prev = None, None
+                continue
+            # linear convergence at rate rho = corr/prev: the error left after this update is
+            # about rho/(1 - rho) corr; below tol/10 the update just made is converged
+            if alpha == 1.0 and prev is not None and corr < self.RHO_REFRESH * prev \
+                    and corr * corr / (prev - corr) < 0.1 * self.tol:
+                rep.residuals.append(rnorm)
+                rep.converged = True
+                rep.reason = "linear convergence predicted below tolerance"
                 return rep
             # slow contraction (or a damped step): renew the tangent at this iterate, with
             # freshly assembled volume parts

@@ -63,7 +63,8 @@ def _extrapolate(ts, xs, t):
 def integrate(problem, history, *, control: str = "displacement", rtol: float = 1e-4,
               order: int = 2, dt0: float | None = None, dt_max: float | None = None,
               newton_tol: float = 1e-9, max_cutbacks: int = 8, scales: dict | None = None,
-              progress=None, on_step=None, times=None, tangent=None) -> Trajectory:
+              progress=None, on_step=None, times=None, tangent=None, checkpoint=None,
+              resume=None) -> Trajectory:
     """Integrate ``problem`` over ``history`` (a :class:`ngcart.protocol.LoadHistory`).
 
     control: "displacement" (history gives delta(t), mm) or "force" (history gives F(t) of the
@@ -74,6 +75,10 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     difference sensitivities); it must contain the history's breakpoints.
     tangent: a :class:`ngcart.solver.tangent.TangentLinear` that advances the parameter
     sensitivities after every accepted step (before the history shifts).
+    checkpoint(t, steps, get_state): called after every accepted step; ``get_state()`` returns
+    the integrator's state (a dict of floats, lists and arrays, with the device's own state from
+    ``problem.state_dict()``) for the caller to store when it chooses.  resume: such a state;
+    the integration continues from it as if it had not stopped.
     """
     if control not in ("displacement", "force"):
         raise ValueError(f"control must be 'displacement' or 'force', not {control!r}")
@@ -85,7 +90,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     fact0, timers0 = newton.total_factorisations, newton.timers.as_dict()
     scales = scales or default_scales(problem, history, control)
     x = problem.gf.vec.FV().NumPy()
-    problem.reset()
+    if resume is None:
+        problem.reset()
     if tangent is not None:
         tangent.reset()
     pblk = problem.blocks["p"]
@@ -103,6 +109,22 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     if grid is not None:
         _check_grid(grid, bps)
         t_end = float(grid[-1])
+    if resume is not None:
+        if grid is not None or tangent is not None:
+            raise ValueError("resume works with adaptive steps and without sensitivities")
+        problem.load_state(resume["device"])
+        t, dt, dt_prev = resume["t"], resume["dt"], resume["dt_prev"]
+        steps, rejected, cutbacks_total = resume["steps"], resume["rejected"], resume["cutbacks"]
+        rec_t, rec_d, rec_f, rec_ff, rec_it = (list(r) for r in resume["records"])
+        seg_ts, seg_obs = list(resume["seg_ts"]), list(resume["seg_obs"])
+        seg_xs = [np.array(v, dtype=float) for v in resume["seg_xs"]]
+
+    def state():
+        return {"t": t, "dt": dt, "dt_prev": dt_prev, "steps": steps, "rejected": rejected,
+                "cutbacks": cutbacks_total, "records": [list(r) for r in
+                                                        (rec_t, rec_d, rec_f, rec_ff, rec_it)],
+                "seg_ts": list(seg_ts), "seg_obs": list(seg_obs),
+                "seg_xs": [v.copy() for v in seg_xs], "device": problem.state_dict()}
     max_step = getattr(problem, "max_step", None)
     wall0 = time.perf_counter()
     while t < t_end * (1 - 1e-12):
@@ -191,12 +213,15 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             seg_ts, seg_xs, seg_obs = [t], [x.copy()], [obs]
             following = [b for b in bps if b > t * (1 + 1e-12)]
             dt = min(h, (following[0] - t) if following else t_end) * RESTART_FRACTION
-            continue
-        # step-size update on a ladder of factors 2 (lets linear problems reuse factorisations)
-        fac = 0.9 * est ** (-1.0 / (q + 1)) if est > 0 else 10.0
-        if npred < q + 1:            # first step after a restart: no estimate yet
-            fac = 1.0
-        dt = h * (4.0 if fac >= 4.0 else 2.0 if fac >= 2.0 else 1.0 if fac >= 1.0 else max(0.25, fac))
+        else:
+            # step-size update on a ladder of factors 2 (lets linear problems reuse factorisations)
+            fac = 0.9 * est ** (-1.0 / (q + 1)) if est > 0 else 10.0
+            if npred < q + 1:            # first step after a restart: no estimate yet
+                fac = 1.0
+            dt = h * (4.0 if fac >= 4.0 else 2.0 if fac >= 2.0 else 1.0 if fac >= 1.0
+                      else max(0.25, fac))
+        if checkpoint is not None:
+            checkpoint(t, steps, state)
     wall = time.perf_counter() - wall0
     timers = {k: round(v - timers0[k], 4) for k, v in newton.timers.as_dict().items()}
     stats = dict(steps=steps, rejected=rejected, cutbacks=cutbacks_total,

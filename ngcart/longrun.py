@@ -1,0 +1,135 @@
+"""Long runs: progress (steps, simulated time, ETA), regular checkpoints, resume.
+
+``run_long(problem, run, control, out=DIR)`` integrates one run like
+:func:`ngcart.simulate.simulate_run` and, every ``checkpoint_steps`` accepted steps, writes
+``DIR/<run>.ckpt`` (atomically: temp file + rename) holding the integrator's state, the device's
+state (``problem.state_dict()``) and the recorder's rows.  ``resume=True`` continues from that
+file; the result is the same as an uninterrupted run (checkpoints are taken at fixed step
+counts, and at each one the device forgets its lagged Jacobian, so both runs take the same
+Newton path; tests/test_indentation.py checks it).  The checkpoint records what it belongs to
+(run, load history, indenter path, model, mesh size, tolerances) and a mismatch is an error.
+"""
+from __future__ import annotations
+
+import hashlib
+import pickle
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .results import write_atomic
+from .solver.stepper import integrate
+
+CHECKPOINT_STEPS = 50
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "run"
+
+
+def checkpoint_path(out, run) -> Path:
+    return Path(out) / f"{_slug(run.name)}.ckpt"
+
+
+def _fingerprint(problem, run, control, rtol, newton_tol) -> str:
+    h = hashlib.sha256()
+    for arr in (run.history.times, run.history.values):
+        h.update(np.asarray(arr, float).tobytes())
+    slide = getattr(run, "slide", None)
+    if slide is not None:
+        h.update(np.asarray(slide.times).tobytes() + np.asarray(slide.positions).tobytes())
+    h.update(repr((control, rtol, newton_tol, problem.ndof, sorted(problem.model.values.items()),
+                   getattr(problem.model, "effect_names", ()))).encode())
+    return h.hexdigest()
+
+
+class Progress:
+    """Simulated-time progress bar on stderr: t, steps, Newton iterations, elapsed < ETA."""
+
+    def __init__(self, t_end: float, label: str, enabled: bool = True, t0: float = 0.0):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+            self.bar = tqdm(total=float(t_end), initial=float(t0), unit="s(sim)", desc=label,
+                            leave=False, file=sys.stderr,
+                            bar_format="{desc}: {percentage:3.0f}% |{bar}| t={n:.4g}/{total:.4g} s "
+                                       "[{elapsed}<{remaining}] {postfix}")
+        self.last = float(t0)
+
+    def __call__(self, t, t_end, steps, iterations=None):
+        if self.bar is None:
+            return
+        self.bar.update(t - self.last)
+        self.last = t
+        post = f"steps={steps}" + (f" newton={iterations}" if iterations is not None else "")
+        self.bar.set_postfix_str(post, refresh=False)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_long(problem, run, control: str, *, out=None, rtol: float = 1e-3,
+             newton_tol: float = 1e-9, resume: bool = False,
+             checkpoint_steps: int = CHECKPOINT_STEPS, recorder=None, progress: bool = True,
+             stop_after_steps: int | None = None):
+    """Integrate ``run`` on ``problem`` with checkpoints in ``out`` (None: no checkpoints).
+
+    recorder: an ``on_step(problem, t)`` callable with ``state()``/``restore()`` (e.g.
+    :class:`ngcart.outputs.IndentationRecorder`).  stop_after_steps: stop (raising
+    KeyboardInterrupt) after that many accepted steps -- to test resuming.
+    Returns the stepper's Trajectory; the checkpoint file is removed after a complete run."""
+    if hasattr(problem, "configure_run"):
+        problem.configure_run(run)
+    fp = _fingerprint(problem, run, control, rtol, newton_tol)
+    ckpt = checkpoint_path(out, run) if out is not None else None
+    state = None
+    if resume:
+        if ckpt is None or not ckpt.is_file():
+            raise InputError(f"no checkpoint to resume from ({ckpt})", where="--resume",
+                             fix="run without --resume first (checkpoints are written every "
+                                 f"{checkpoint_steps} steps)")
+        blob = pickle.loads(ckpt.read_bytes())
+        if blob.get("fingerprint") != fp:
+            raise InputError(f"the checkpoint {ckpt.name} belongs to a different set-up (run, "
+                             "load, indenter path, model, mesh or tolerances)", where="--resume",
+                             fix="resume with the same experiment, model and options, or start "
+                                 "afresh without --resume")
+        state = blob["stepper"]
+        if recorder is not None and blob.get("recorder") is not None:
+            recorder.restore(blob["recorder"])
+    bar = Progress(run.history.t_end, run.name, progress, t0=state["t"] if state else 0.0)
+
+    def on_step(prob, t):
+        if recorder is not None:
+            recorder(prob, t)
+
+    def checkpoint(t, steps, get_state):
+        if ckpt is not None and checkpoint_steps and steps % checkpoint_steps == 0:
+            blob = {"fingerprint": fp, "stepper": get_state(), "time": time.time(),
+                    "recorder": recorder.state() if recorder is not None else None}
+            write_atomic(ckpt, pickle.dumps(blob, protocol=pickle.HIGHEST_PROTOCOL))
+            problem.invalidate_jacobian() if hasattr(problem, "invalidate_jacobian") else None
+        elif checkpoint_steps and steps % checkpoint_steps == 0 and \
+                hasattr(problem, "invalidate_jacobian"):
+            problem.invalidate_jacobian()          # the same Newton path with or without files
+        if stop_after_steps is not None and steps >= stop_after_steps:
+            raise KeyboardInterrupt(f"stopped after {steps} steps (stop_after_steps)")
+
+    iters = [0]
+
+    def prog(t, t_end, steps):
+        bar(t, t_end, steps)
+
+    try:
+        traj = integrate(problem, run.history, control=control, rtol=rtol, newton_tol=newton_tol,
+                         on_step=on_step, progress=prog, checkpoint=checkpoint, resume=state)
+    finally:
+        bar.close()
+    if ckpt is not None and ckpt.is_file():
+        ckpt.unlink()
+    return traj

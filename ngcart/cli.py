@@ -31,19 +31,26 @@ def version() -> str:
         return "unknown"
 
 
-def _length(text: str) -> float:
-    """argparse type: a positive length in mm, "0.2" or "0.2 mm"."""
-    from .units import to_internal
-    try:
-        v = float(text)
-    except ValueError:
+def _quantity(dimension: str):
+    """argparse type: a positive finite quantity of ``dimension`` in internal units, given as a
+    bare number ("0.2") or with a unit ("0.2 mm", "500 ms")."""
+    def parse(text: str) -> float:
+        from .units import to_internal
         try:
-            v = to_internal(text, "length")
-        except InputError as e:
-            raise argparse.ArgumentTypeError(e.problem) from None
-    if not v > 0 or not np.isfinite(v):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a positive length")
-    return v
+            v = float(text)
+        except ValueError:
+            try:
+                v = to_internal(text, dimension)
+            except InputError as e:
+                raise argparse.ArgumentTypeError(e.problem) from None
+        if not v > 0 or not np.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a positive {dimension}")
+        return v
+    return parse
+
+
+_length = _quantity("length")
+_time = _quantity("time")
 
 
 def _rtol(text: str) -> float:
@@ -72,6 +79,34 @@ def _positive_int(what: str):
 _order = _positive_int("a polynomial order")
 
 
+def _number(what: str, ok):
+    """argparse type: a float for which ``ok(v)`` holds (``what`` names it in the message)."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = float("nan")
+        if not (np.isfinite(v) and ok(v)):
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
+        return v
+    return parse
+
+
+_nonnegative = _number("a number >= 0", lambda v: v >= 0)
+_fraction = _number("a fraction in [0, 1]", lambda v: 0 <= v <= 1)
+
+
+def _times(text: str) -> tuple:
+    """argparse type: comma-separated times >= 0 in s, sorted."""
+    try:
+        ts = tuple(float(t) for t in text.split(",") if t.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of times in s") from None
+    if not ts or not all(np.isfinite(t) and t >= 0 for t in ts):
+        raise argparse.ArgumentTypeError(f"{text!r}: times must be numbers >= 0 (s)")
+    return tuple(sorted(ts))
+
+
 # ----------------------------------------------------------------------------- simulate
 
 
@@ -90,6 +125,22 @@ def _add_simulate(sub) -> None:
                    help="relative local error per time step of the force (default 1e-3; "
                         "about that fraction of the peak over the whole curve)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from DIR/checkpoints (finished runs are "
+                        "kept, the run in progress continues from its last checkpoint; the "
+                        "result equals an uninterrupted run)")
+    g = p.add_argument_group("indentation outputs")
+    g.add_argument("--vtu-every", type=_time, default=None, metavar="S",
+                   help="write a ParaView time series (DIR/vtu/<run>.pvd: u, p, Darcy flux, "
+                        "effective stress, contact pressure, seepage) every S simulated seconds")
+    g.add_argument("--profile-times", type=_times, default=(), metavar="T1,T2,...",
+                   help="also write surface profiles (contact pressure, pore pressure, seepage) "
+                        "at these times (s); the end of every run is always written")
+    g.add_argument("--mu-eq", type=_nonnegative, default=None, metavar="MU",
+                   help="boundary (equilibrium) friction coefficient of the counterface in "
+                        "mu_eff = mu_eq [1 - (1 - phi) W_p/W] (default 0.2)")
+    g.add_argument("--phi", type=_fraction, default=None, metavar="PHI",
+                   help="solid-solid contact fraction in mu_eff (default 0)")
     p.set_defaults(func=cmd_simulate)
 
 
@@ -104,13 +155,18 @@ def model_summary(spec, catalog) -> dict:
 
 
 def run_summary(result, force_unit: str) -> dict:
-    """Peak (largest |force|, signed), final force and solver stats of one RunResult."""
+    """Peak (largest |force|, signed), final force and solver stats of one RunResult; for
+    indentation also the contact outputs (ngcart.outputs.indentation_summary)."""
     i = int(np.argmax(np.abs(result.force))) if result.force.size else None
-    return {"name": result.run, "force_unit": force_unit,
-            "peak_force": None if i is None else float(result.force[i]),
-            "time_of_peak": None if i is None else float(result.time[i]),
-            "final_force": float(result.force[-1]) if result.force.size else None,
-            "stats": result.stats}
+    out = {"name": result.run, "force_unit": force_unit,
+           "peak_force": None if i is None else float(result.force[i]),
+           "time_of_peak": None if i is None else float(result.time[i]),
+           "final_force": float(result.force[-1]) if result.force.size else None,
+           "stats": result.stats}
+    if result.outputs.get("table"):
+        from .outputs import indentation_summary
+        out["indentation"] = indentation_summary(result)
+    return out
 
 
 def cmd_simulate(args) -> int:
@@ -124,12 +180,27 @@ def cmd_simulate(args) -> int:
         from .simulate import simulate_experiment
     except ImportError as e:
         raise NgcartError(f"the solver (ngcart.simulate) cannot be imported: {e}") from None
-    results = simulate_experiment(experiment, spec, maxh=args.maxh, order=args.order,
-                                  rtol=args.rtol, progress=not args.quiet)
     out = args.out
+    kw = {}
+    if experiment.test.kind == "indentation":
+        from .simulate import IndentationOutputs
+        from .outputs import MU_EQ, PHI
+        kw["indentation"] = IndentationOutputs(
+            mu_eq=MU_EQ if args.mu_eq is None else args.mu_eq,
+            phi=PHI if args.phi is None else args.phi, profile_times=args.profile_times,
+            vtu_every=args.vtu_every)
+    elif args.vtu_every is not None or args.profile_times or args.mu_eq is not None \
+            or args.phi is not None:
+        raise InputError("--vtu-every, --profile-times, --mu-eq and --phi are indentation outputs",
+                         where="ngcart simulate", fix=f"remove them for a {experiment.test.kind} test")
+    if args.resume or kw:
+        kw.update(out=out, resume=args.resume)
+    results = simulate_experiment(experiment, spec, maxh=args.maxh, order=args.order,
+                                  rtol=args.rtol, progress=not args.quiet, **kw)
     out.mkdir(parents=True, exist_ok=True)
     unit = experiment.specimen.force_unit
     write_prediction_csv(out / "prediction.csv", results, unit)
+    indentation = [r for r in results if r.outputs.get("table")]
     write_json(out / "summary.json", {
         "ngcart_version": version(),
         "experiment": {"name": experiment.name, "file": experiment.path,
@@ -142,6 +213,9 @@ def cmd_simulate(args) -> int:
     written = ["prediction.csv", "summary.json", plot_curves(out / "force.png", results, experiment).name]
     if experiment.test.control == "force":  # creep: the displacement is the response
         written.append(plot_curves(out / "displacement.png", results, experiment, "displacement").name)
+    if indentation:
+        from .outputs import write_indentation_files
+        written += write_indentation_files(out, indentation)
     if not args.quiet:
         print(f"ngcart: wrote {', '.join(written)} to {out}")
     return 0
@@ -244,7 +318,11 @@ def main(argv=None) -> int:
     except OSError as e:
         print(f"ngcart: error: {f'{e.filename}: {e.strerror}' if e.filename else e}", file=sys.stderr)
     except KeyboardInterrupt:
-        print("ngcart: interrupted", file=sys.stderr)
+        hint = ""
+        if getattr(args, "command", None) == "simulate" and getattr(args, "out", None) is not None \
+                and (Path(args.out) / "checkpoints").is_dir():
+            hint = f"; continue with the same command and --resume (checkpoints in {args.out}/checkpoints)"
+        print(f"ngcart: interrupted{hint}", file=sys.stderr)
         return 130
     return EXIT_ERROR
 

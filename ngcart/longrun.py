@@ -32,7 +32,13 @@ def _slug(name: str) -> str:
 
 
 def checkpoint_path(out, run) -> Path:
+    """The in-progress checkpoint of ``run`` in folder ``out``."""
     return Path(out) / f"{_slug(run.name)}.ckpt"
+
+
+def finished_path(out, run) -> Path:
+    """The stored result of a finished ``run`` (so that a resumed experiment skips it)."""
+    return Path(out) / f"{_slug(run.name)}.done"
 
 
 def _fingerprint(problem, run, control, rtol, newton_tol) -> str:
@@ -42,8 +48,7 @@ def _fingerprint(problem, run, control, rtol, newton_tol) -> str:
     slide = getattr(run, "slide", None)
     if slide is not None:
         h.update(np.asarray(slide.times).tobytes() + np.asarray(slide.positions).tobytes())
-    h.update(repr((control, rtol, newton_tol, problem.ndof, sorted(problem.model.values.items()),
-                   getattr(problem.model, "effect_names", ()))).encode())
+    h.update(repr((control, rtol, newton_tol, problem.ndof, repr(problem.model))).encode())
     return h.hexdigest()
 
 
@@ -60,13 +65,13 @@ class Progress:
                                        "[{elapsed}<{remaining}] {postfix}")
         self.last = float(t0)
 
-    def __call__(self, t, t_end, steps, iterations=None):
+    def __call__(self, t, t_end, steps):
+        """The stepper's progress callback."""
         if self.bar is None:
             return
         self.bar.update(t - self.last)
         self.last = t
-        post = f"steps={steps}" + (f" newton={iterations}" if iterations is not None else "")
-        self.bar.set_postfix_str(post, refresh=False)
+        self.bar.set_postfix_str(f"steps={steps}", refresh=False)
 
     def close(self):
         if self.bar is not None:
@@ -75,24 +80,36 @@ class Progress:
 
 def run_long(problem, run, control: str, *, out=None, rtol: float = 1e-3,
              newton_tol: float = 1e-9, resume: bool = False,
-             checkpoint_steps: int = CHECKPOINT_STEPS, recorder=None, progress: bool = True,
+             checkpoint_steps: int | None = None, recorder=None, progress: bool = True,
              stop_after_steps: int | None = None):
     """Integrate ``run`` on ``problem`` with checkpoints in ``out`` (None: no checkpoints).
 
+    resume: continue from ``out``'s checkpoint of this run if there is one (else start afresh),
+    or return its stored result if the run had finished.  Checkpoints need a device with
+    ``state_dict()``/``load_state()`` (the indenter); other devices resume whole runs only.
+
+    checkpoint_steps: accepted steps between checkpoints (default: the module's CHECKPOINT_STEPS).
     recorder: an ``on_step(problem, t)`` callable with ``state()``/``restore()`` (e.g.
     :class:`ngcart.outputs.IndentationRecorder`).  stop_after_steps: stop (raising
     KeyboardInterrupt) after that many accepted steps -- to test resuming.
-    Returns the stepper's Trajectory; the checkpoint file is removed after a complete run."""
+    Returns the stepper's Trajectory.  With ``out``, a finished run's trajectory (and the
+    recorder's state) is stored in ``DIR/<run>.done`` and its checkpoint removed; ``resume``
+    then returns the stored result without integrating again."""
+    if checkpoint_steps is None:
+        checkpoint_steps = CHECKPOINT_STEPS
     if hasattr(problem, "configure_run"):
         problem.configure_run(run)
     fp = _fingerprint(problem, run, control, rtol, newton_tol)
     ckpt = checkpoint_path(out, run) if out is not None else None
     state = None
-    if resume:
-        if ckpt is None or not ckpt.is_file():
-            raise InputError(f"no checkpoint to resume from ({ckpt})", where="--resume",
-                             fix="run without --resume first (checkpoints are written every "
-                                 f"{checkpoint_steps} steps)")
+    done = finished_path(out, run) if out is not None else None
+    if resume and done is not None and done.is_file():
+        blob = pickle.loads(done.read_bytes())
+        if blob.get("fingerprint") == fp:
+            if recorder is not None and blob.get("recorder") is not None:
+                recorder.restore(blob["recorder"])
+            return blob["trajectory"]
+    if resume and ckpt is not None and ckpt.is_file():
         blob = pickle.loads(ckpt.read_bytes())
         if blob.get("fingerprint") != fp:
             raise InputError(f"the checkpoint {ckpt.name} belongs to a different set-up (run, "
@@ -108,28 +125,28 @@ def run_long(problem, run, control: str, *, out=None, rtol: float = 1e-3,
         if recorder is not None:
             recorder(prob, t)
 
+    can_store = hasattr(problem, "state_dict")        # devices that can write their state
+
     def checkpoint(t, steps, get_state):
-        if ckpt is not None and checkpoint_steps and steps % checkpoint_steps == 0:
-            blob = {"fingerprint": fp, "stepper": get_state(), "time": time.time(),
-                    "recorder": recorder.state() if recorder is not None else None}
-            write_atomic(ckpt, pickle.dumps(blob, protocol=pickle.HIGHEST_PROTOCOL))
-            problem.invalidate_jacobian() if hasattr(problem, "invalidate_jacobian") else None
-        elif checkpoint_steps and steps % checkpoint_steps == 0 and \
-                hasattr(problem, "invalidate_jacobian"):
-            problem.invalidate_jacobian()          # the same Newton path with or without files
+        if checkpoint_steps and steps % checkpoint_steps == 0:
+            if ckpt is not None and can_store:
+                blob = {"fingerprint": fp, "stepper": get_state(), "time": time.time(),
+                        "recorder": recorder.state() if recorder is not None else None}
+                write_atomic(ckpt, pickle.dumps(blob, protocol=pickle.HIGHEST_PROTOCOL))
+            if hasattr(problem, "invalidate_jacobian"):
+                problem.invalidate_jacobian()      # the same Newton path with or without files
         if stop_after_steps is not None and steps >= stop_after_steps:
             raise KeyboardInterrupt(f"stopped after {steps} steps (stop_after_steps)")
 
-    iters = [0]
-
-    def prog(t, t_end, steps):
-        bar(t, t_end, steps)
-
     try:
         traj = integrate(problem, run.history, control=control, rtol=rtol, newton_tol=newton_tol,
-                         on_step=on_step, progress=prog, checkpoint=checkpoint, resume=state)
+                         on_step=on_step, progress=bar, checkpoint=checkpoint, resume=state)
     finally:
         bar.close()
+    if done is not None:
+        write_atomic(done, pickle.dumps({"fingerprint": fp, "trajectory": traj,
+                                         "recorder": recorder.state() if recorder else None},
+                                        protocol=pickle.HIGHEST_PROTOCOL))
     if ckpt is not None and ckpt.is_file():
         ckpt.unlink()
     return traj

@@ -278,20 +278,110 @@ class IndentationRecorder:
             self.vtu.restore(state["vtu"])
 
 
+#: units of the recorder's columns and of the surface profiles' columns
+UNITS = {"time": "s", "depth": "mm", "force": "N/mm", "fluid_force": "N/mm",
+         "fluid_load_support": "-", "contact_left": "mm", "contact_right": "mm",
+         "contact_halfwidth": "mm", "indenter_x": "mm", "effective_friction": "-",
+         "seepage_out": "mm^2/s", "seepage_in": "mm^2/s", "x_ref": "mm", "x": "mm",
+         "contact_pressure": "MPa", "pore_pressure": "MPa", "seepage": "mm/s", "sealed": "-"}
+
+
 def write_table_csv(path, table: dict):
-    """The recorder's table as CSV with units in the header, atomically."""
+    """One recorder table (column -> array) as CSV with units in the header, atomically."""
+    return write_tables_csv(path, {None: table})
+
+
+def write_tables_csv(path, tables: dict):
+    """Tables of several runs (run name -> {column: array}) in one long CSV with a first column
+    ``run`` (left out when the only key is None), units in the header, atomically."""
     import csv
     import io
 
     from .results import write_atomic
-    units = {"time": "s", "depth": "mm", "force": "N/mm", "fluid_force": "N/mm",
-             "fluid_load_support": "-", "contact_left": "mm", "contact_right": "mm",
-             "contact_halfwidth": "mm", "indenter_x": "mm", "effective_friction": "-",
-             "seepage_out": "mm^2/s", "seepage_in": "mm^2/s"}
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    cols = list(table)
-    w.writerow([f"{c} [{units.get(c, '-')}]" for c in cols])
-    for row in zip(*(table[c] for c in cols)):
-        w.writerow([repr(float(v)) for v in row])
+    named = list(tables) != [None]
+    header = None
+    for run, table in tables.items():
+        cols = list(table)
+        if header is None:
+            header = cols
+            w.writerow((["run"] if named else []) + [f"{c} [{UNITS.get(c, '-')}]" for c in cols])
+        elif cols != header:
+            raise ValueError(f"run {run!r} has columns {cols}, the first run {header}")
+        for row in zip(*(np.asarray(table[c], dtype=float) for c in cols)):
+            w.writerow(([run] if named else []) + [repr(float(v)) for v in row])
+    return write_atomic(path, buf.getvalue())
+
+
+# ----------------------------------------------------------------------------- files
+
+def indentation_summary(result) -> dict:
+    """Contact outputs of one indentation RunResult at the peak force and at the end of the run:
+    fluid load support W_p/W, contact half-width (mm), depth (mm), effective friction (with its
+    mu_eq and phi), seepage out/in (mm^2/s per mm)."""
+    tab = result.outputs["table"]
+    i = int(np.argmax(np.abs(tab["force"])))
+
+    def at(k):
+        return {"time_s": float(tab["time"][k]), "depth_mm": float(tab["depth"][k]),
+                "force": float(tab["force"][k]),
+                "fluid_load_support": float(tab["fluid_load_support"][k]),
+                "contact_halfwidth_mm": float(tab["contact_halfwidth"][k]),
+                "effective_friction": float(tab["effective_friction"][k]),
+                "seepage_out_mm2_per_s": float(tab["seepage_out"][k]),
+                "seepage_in_mm2_per_s": float(tab["seepage_in"][k])}
+    return {"at_peak_force": at(i), "at_end": at(-1),
+            "effective_friction_model": {"mu_eq": result.outputs.get("mu_eq", MU_EQ),
+                                         "phi": result.outputs.get("phi", PHI),
+                                         "equation": "mu_eff = mu_eq [1 - (1 - phi) W_p/W]"}}
+
+
+def write_indentation_files(out, results) -> list[str]:
+    """``indentation.csv`` (the per-step tables of all runs), ``profiles.csv`` (surface profiles:
+    run, time, x_ref, x, contact pressure, pore pressure, seepage, sealed) and
+    ``contact.png`` (fluid load support, contact half-width and effective friction vs time)
+    in folder ``out``; returns the file names."""
+    out = Path(out)
+    write_tables_csv(out / "indentation.csv", {r.run: r.outputs["table"] for r in results})
+    profiles = {}
+    for r in results:
+        for t, prof in sorted(r.outputs.get("profiles", {}).items()):
+            cols = ("x_ref", "x", "contact_pressure", "pore_pressure", "seepage", "sealed")
+            n = len(prof["x_ref"])
+            profiles[f"{r.run} @ {t:g} s"] = {"time": np.full(n, t),
+                                              **{c: np.asarray(prof[c], dtype=float) for c in cols}}
+    names = ["indentation.csv"]
+    if profiles:
+        write_tables_csv(out / "profiles.csv", profiles)
+        names.append("profiles.csv")
+    names.append(plot_contact(out / "contact.png", results).name)
+    if any((out / "vtu").glob("*.pvd")):
+        names.append("vtu/")
+    return names
+
+
+def plot_contact(path, results) -> Path:
+    """PNG: fluid load support, contact half-width and effective friction vs time per run."""
+    import io
+
+    from matplotlib.figure import Figure
+
+    from .results import write_atomic
+    fig = Figure(figsize=(7, 8), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    for k, r in enumerate(results):
+        tab = r.outputs["table"]
+        for ax, col in zip(axes, ("fluid_load_support", "contact_halfwidth", "effective_friction")):
+            ax.plot(tab["time"], tab[col], color=f"C{k % 10}", label=r.run)
+    mu_eq, phi = results[0].outputs.get("mu_eq", MU_EQ), results[0].outputs.get("phi", PHI)
+    labels = ("fluid load support W_p/W [-]", "contact half-width [mm]",
+              f"effective friction [-]\n(mu_eq = {mu_eq:g}, phi = {phi:g})")
+    for ax, label in zip(axes, labels):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(fontsize="small")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
     return write_atomic(path, buf.getvalue())

@@ -18,13 +18,17 @@ FORCE_UNITS = ("N", "N/mm")
 
 @dataclass(eq=False)
 class RunResult:
-    """Predicted curve of one run (internal units: s, mm, N or N/mm) and solver statistics."""
+    """Predicted curve of one run (internal units: s, mm, N or N/mm) and solver statistics;
+    ``outputs``: what the device recorded besides (indentation: the per-step table of
+    :class:`ngcart.outputs.IndentationRecorder` under "table", surface profiles under
+    "profiles")."""
 
     run: str
     time: np.ndarray
     displacement: np.ndarray
     force: np.ndarray
     stats: dict = field(default_factory=dict)
+    outputs: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self.time, self.displacement, self.force = (

@@ -55,7 +55,7 @@ def files(tmp_path):
 def fake_solver(monkeypatch):
     calls = []
 
-    def simulate_experiment(experiment, model_spec, *, maxh=None, order=2, rtol=1e-3, progress=True):
+    def simulate_experiment(experiment, model_spec, *, maxh=None, order=2, rtol=1e-3, progress=True, **kw):
         calls.append(dict(experiment=experiment, spec=model_spec, maxh=maxh, order=order, progress=progress))
         out = []
         for run in experiment.runs:

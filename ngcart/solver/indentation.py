@@ -385,8 +385,9 @@ class IndentationProblem:
         return bool(np.any(self.point_status()[2]))
 
     def _touch(self):
-        """Lower the indenter onto the current surface: the deepest point penetrates by a hair."""
-        _, g, _ = self.surface_samples()
+        """Lower the indenter onto the current surface: the deepest collocation point (where
+        the contact conditions live) penetrates by a hair."""
+        g = self.point_status()[1]
         self.set_delta(self.delta + float(np.min(g)) + 1e-6 * self.h_contact)
 
     # -- the active set (contact="lagrange") -------------------------------------------------

@@ -28,7 +28,13 @@ EXTRA = {"indenter_radius": ("length", ("indentation",))}
 TOP_KEYS = ("name", "noise", "specimen", "test", "runs")
 RUN_KEYS = ("name", "data", "program", "slide")
 #: optional [test] entries: key -> (dimension, test kinds that use it, default)
-TEST_OPTIONS = {"seepage": ("seepage", ("indentation",), 1.0)}
+#: [test] options: key -> (dimension, or a tuple of allowed strings; test kinds; default)
+#: seepage: c_s of the free-draining surfaces (mm^3/(N s)); contact: the indenter's contact
+#: method (augmented Lagrangian or penalty, see ngcart.solver.indentation); penalty_factor:
+#: beta in c = beta E / h_c (the penalty of "penalty", the active-set parameter of "lagrange")
+TEST_OPTIONS = {"seepage": ("seepage", ("indentation",), 1.0),
+                "contact": (("lagrange", "penalty"), ("indentation",), "lagrange"),
+                "penalty_factor": ("dimensionless", ("indentation",), 100.0)}
 #: a measured force drive is simplified to within max(1e-3 x peak, NOISE_TOLERANCE x noise)
 NOISE_TOLERANCE = 5.0
 
@@ -162,10 +168,15 @@ def _test(table, *, file) -> Test:
             if kind not in kinds:
                 raise InputError(f"{key} is only used for {' or '.join(kinds)}, not {kind}", file=file,
                                  where=f"[test] {key}", fix=f"remove {key}")
+            if isinstance(dim, tuple):
+                options[key] = choice(table[key], dim, file=file, where=f"[test] {key}")
+                continue
             v = to_internal(table[key], dim, file=file, where=f"[test] {key}")
-            if v < 0:
-                raise InputError(f"{key} = {table[key]!r} is negative", file=file, where=f"[test] {key}",
-                                 fix="give a value >= 0 (0 seals the surface)")
+            if v < 0 or (key == "penalty_factor" and v == 0):
+                raise InputError(f"{key} = {table[key]!r} is {'negative' if v < 0 else 'zero'}",
+                                 file=file, where=f"[test] {key}",
+                                 fix="give a value >= 0 (0 seals the surface)" if key == "seepage"
+                                 else "give a value > 0 (default 100)")
             options[key] = v
     return Test(kind, choice(table["control"], CONTROLS, file=file, where="[test] control"), options)
 
@@ -402,7 +413,8 @@ def write_experiment(exp: Experiment, path) -> Path:
                      "width": format_quantity(sp.width, "length"),
                      **{k: format_quantity(v, EXTRA[k][0]) for k, v in sp.extra.items()}},
         "test": {"kind": exp.test.kind, "control": exp.test.control,
-                 **{k: format_quantity(v, TEST_OPTIONS[k][0]) for k, v in exp.test.options.items()}},
+                 **{k: v if isinstance(TEST_OPTIONS[k][0], tuple) else format_quantity(v, TEST_OPTIONS[k][0])
+                    for k, v in exp.test.options.items()}},
         "runs": runs,
     }
     return write_atomic(path, dumps(doc))

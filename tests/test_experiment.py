@@ -282,3 +282,26 @@ def test_write_run_csv_round_trip_in_other_units(tmp_path):
     assert read_run_csv(p) == m
     p.write_text(p.read_text().replace("force [N]", "force [kN]"))
     np.testing.assert_allclose(read_run_csv(p).force, 1e3 * m.force)
+
+
+def test_indentation_contact_options(tmp_path):
+    """[test] contact / penalty_factor / seepage: read, checked, passed to the device, written back."""
+    from ngcart.model import Biphasic
+    from ngcart.setups import MeshOptions, build_problem
+    spec = SPECIMEN.replace("axisymmetric", "plane-strain").replace('"3 mm"', '"10 mm"') + \
+        'indenter_radius = "5 mm"\n'
+    ind = TEST.replace("confined-compression", "indentation")
+    exp = load_experiment(write(tmp_path, spec + ind + 'contact = "penalty"\npenalty_factor = 1000\n'
+                                'seepage = "2 mm^3/(N s)"\n' + PROGRAM_RUN))
+    assert exp.test.options == {"contact": "penalty", "penalty_factor": 1000.0, "seepage": 2.0}
+    prob = build_problem(exp.specimen, exp.test, Biphasic("small"), MeshOptions(maxh=0.3, order=1),
+                         runs=exp.runs)
+    assert (prob.contact, prob.penalty_factor, prob.c_free.Get()) == ("penalty", 1000.0, 2.0)
+    back = load_experiment(write_experiment(exp, tmp_path / "out" / "e.toml"))
+    assert back.test == exp.test
+    e = error(tmp_path, spec + ind + 'contact = "mortar"\n' + PROGRAM_RUN)
+    assert "'mortar' is not one of 'lagrange', 'penalty'" in str(e) and e.where == "[test] contact"
+    e = error(tmp_path, spec + ind + "penalty_factor = 0\n" + PROGRAM_RUN)
+    assert "is zero" in str(e) and "> 0" in e.fix
+    e = error(tmp_path, SPECIMEN + TEST + 'contact = "penalty"\n' + PROGRAM_RUN)
+    assert "only used for indentation" in str(e)

@@ -881,5 +881,7 @@ def build_indentation(specimen, test, model, *, maxh=None, order=2, runs=(), jit
                              "shorter stroke")
     mesh = geometries.indentation_strip(L, h, maxh=hc, fine_maxh=hf, fine_zone=zone,
                                         fine_depth=min(h, h / 3), quads=quads)
-    device.setdefault("seepage", test.option("seepage") if hasattr(test, "option") else SEEPAGE)
+    if hasattr(test, "option"):                 # [test] seepage, contact, penalty_factor
+        for key in ("seepage", "contact", "penalty_factor"):
+            device.setdefault(key, test.option(key))
     return IndentationProblem(mesh, model, radius=R, thickness=h, order=order, jit=jit, **device)

@@ -478,6 +478,20 @@ class IndentationProblem:
         """Vertical indenter force, positive in compression (N/mm)."""
         return self.force_factor * self._integrate(self._fz, self.ds_contact)
 
+    def force_gradient(self) -> np.ndarray:
+        """d(force)/d(state) at the current solution (the tangent-linear force sensitivity is
+        its product with the state's sensitivity): the linearisation of
+        force_factor int p_c (-n_y) dA, p_c the contact pressure (lam, or eps <-g>_+)."""
+        if getattr(self, "_force_form", None) is None:
+            u, _, lam, d = self._split(self.X.TrialFunction())
+            g, n = self.gap(u, d)
+            pc = lam if self.contact == "lagrange" else self.eps * IfPos(-g, -g, 0.0)
+            self._force_form = BilinearForm(self.X)
+            self._force_form += Variation(self._compiled(pc * (-n[1])) * self.ds_contact)
+            self._force_grad = self.gf.vec.CreateVector()
+        self._force_form.Apply(self.gf.vec, self._force_grad)
+        return self.force_factor * self._force_grad.FV().NumPy()
+
     @property
     def fluid_force(self) -> float:
         """Pore-pressure share W_p of the indenter force (N/mm)."""
@@ -647,6 +661,8 @@ class ActiveSetNewton(Newton):
     RHO_REFRESH = 0.05
     #: scaled correction above which the active set is re-evaluated after a Newton iteration
     SSN_SWITCH = 1e-3
+    #: corrections that stop shrinking below this many x tol (exact tangent) are converged
+    STAGNATION = 1e3
 
     def _reselect(self) -> bool:
         """Re-freeze the active set at the current iterate; True if it changed."""
@@ -669,6 +685,7 @@ class ActiveSetNewton(Newton):
         self._inv = None
         self._exact = False
         self.refreshes = 0
+        self.trace = None         # a list: every iteration's correction, contraction, renewals
 
     # -- linear algebra ---------------------------------------------------------------------
     def _factor(self, free, *, refresh=False, exact=False):
@@ -713,67 +730,117 @@ class ActiveSetNewton(Newton):
         pass
 
     # -- iteration --------------------------------------------------------------------------
+    def _corr(self, scales) -> float:
+        """Scaled max-norm of the correction in ``self.du``."""
+        dun = self.du.FV().NumPy()
+        return max(np.max(np.abs(dun[blk]), initial=0.0) / scales[name]
+                   for name, blk in self.problem.blocks.items())
+
+    def _solve_du(self, inv):
+        t0 = time.perf_counter()
+        self.du.data = inv * self.res
+        self.timers.solve += time.perf_counter() - t0
+        return self.du.FV().NumPy()
+
     def _inner(self, free, scales) -> NewtonReport:
+        """Chord iterations with the natural monotonicity test (Deuflhard): after the update
+        x <- x - alpha du the next correction du' = J^-1 r(x) with the same factorised J is
+        computed at once; theta = |du'|/|du| is the contraction.  theta < 1 accepts the update
+        and du' is the next correction (no extra residual or solve); theta > RHO_REFRESH renews
+        the tangent (volume parts re-assembled at the current iterate); theta >= 1 with a fresh
+        tangent halves the step.  Converged when the correction just applied was below tol, or
+        when the one about to be applied is below tol (it is applied without a new residual:
+        with contraction theta the error left is ~ theta |du'| < tol)."""
         prob = self.problem
         x = prob.gf.vec
         xn = x.FV().NumPy()
         free_np = self._free_mask(free)
         rep = NewtonReport(converged=False)
         rnorm = self.residual(x, free_np)
-        inv, refresh, prev = None, False, None
-        for it in range(1, self.maxit + 1):
-            rep.residuals.append(rnorm)
-            if not math.isfinite(rnorm):
-                rep.reason = "residual is not finite"
-                return rep
-            if inv is None:
-                inv = self._factor(free, refresh=refresh)
-                rep.factorisations += 1
-                prev = None
-            t0 = time.perf_counter()
-            self.du.data = inv * self.res
-            self.timers.solve += time.perf_counter() - t0
-            dun = self.du.FV().NumPy()
+        rep.residuals.append(rnorm)
+        if not math.isfinite(rnorm):
+            rep.reason = "residual is not finite"
+            return rep
+        trace = self.trace
+        inv = self._factor(free)
+        rep.factorisations += 1
+        dun = self._solve_du(inv)
+        corr = self._corr(scales)
+        it = 0
+        while it < self.maxit:
             if not np.all(np.isfinite(dun)):
                 rep.reason = "singular or ill-conditioned tangent (correction not finite)"
                 return rep
-            corr = max(np.max(np.abs(dun[blk]), initial=0.0) / scales[name]
-                       for name, blk in prob.blocks.items())
             rep.corrections.append(corr)
-            alpha, x0 = 1.0, xn.copy()
-            for _ in range(8):
-                xn[:] = x0 - alpha * dun
-                new_norm = self.residual(x, free_np)
-                if math.isfinite(new_norm) and (new_norm < rnorm or corr < 100 * self.tol):
+            if trace is not None:
+                trace.append(("corr", corr, self._exact))
+            x0, du0, alpha = xn.copy(), dun.copy(), 1.0
+            r0 = self.res.FV().NumPy().copy()
+            while True:
+                it += 1
+                xn[:] = x0 - alpha * du0
+                rnorm = self.residual(x, free_np)
+                if not math.isfinite(rnorm):
+                    theta = math.inf
+                else:
+                    dun = self._solve_du(inv)
+                    theta = self._corr(scales) / max(corr, 1e-300)
+                if theta < 1.0 or corr < 100 * self.tol or alpha < 1.0 / 64 or it >= self.maxit:
                     break
+                if not self._exact:
+                    # the lagged tangent is not good enough here: renew it at x0 and redo
+                    xn[:] = x0
+                    self.res.FV().NumPy()[:] = r0
+                    inv = self._factor(free, refresh=True)
+                    rep.factorisations += 1
+                    du0 = self._solve_du(inv).copy()
+                    corr = self._corr(scales)
+                    if trace is not None:
+                        trace.append(("renew", corr))
+                    continue
                 alpha /= 2
-            rnorm = new_norm
+                if trace is not None:
+                    trace.append(("damp", alpha, theta))
+            rep.residuals.append(rnorm)
             rep.iterations = it
-            if corr * alpha < self.tol and alpha == 1.0:
-                rep.residuals.append(rnorm)
+            if not math.isfinite(rnorm):
+                rep.reason = "residual is not finite"
+                return rep
+            new = self._corr(scales)
+            if trace is not None:
+                trace.append(("theta", theta, alpha))
+            if alpha == 1.0 and (corr < self.tol or new < self.tol):
+                if new < self.tol and corr >= self.tol:
+                    xn -= dun                   # the last (tiny) correction, without a residual
                 rep.converged = True
+                return rep
+            # linear convergence at rate theta: the error left after applying du' is about
+            # theta/(1 - theta) |du'|
+            if alpha == 1.0 and theta < self.RHO_REFRESH and new * theta / (1 - theta) < 0.1 * self.tol:
+                xn -= dun
+                rep.converged = True
+                rep.reason = "linear convergence predicted below tolerance"
+                return rep
+            # floor: corrections no longer shrink within STAGNATION x tol with an exact tangent
+            # (round-off, or tension-only fibrils with e ~ 0 at a Gauss point flipping between
+            # iterates)
+            if self._exact and new < self.STAGNATION * self.tol and theta > 0.3:
+                rep.converged = True
+                rep.reason = "stagnated at round-off level"
                 return rep
             # semi-smooth phase: while the corrections are large, re-evaluate the active set
             # after every iteration (classical semi-smooth Newton); once they are small it stays
             # frozen and the iteration is smooth (the outer loop checks the final set)
-            if corr > self.SSN_SWITCH and self._reselect():
-                rnorm = self.residual(x, free_np)
-                inv, prev = None, None
-                continue
-            # linear convergence at rate rho = corr/prev: the error left after this update is
-            # about rho/(1 - rho) corr; below tol/10 the update just made is converged
-            if alpha == 1.0 and prev is not None and corr < self.RHO_REFRESH * prev \
-                    and corr * corr / (prev - corr) < 0.1 * self.tol:
-                rep.residuals.append(rnorm)
-                rep.converged = True
-                rep.reason = "linear convergence predicted below tolerance"
-                return rep
-            # slow contraction (or a damped step): renew the tangent at this iterate, with
-            # freshly assembled volume parts
-            if alpha < 1.0 or (prev is not None and corr > self.RHO_REFRESH * prev):
-                inv, refresh = None, True
-            else:
-                prev = corr
+            refresh = theta > self.RHO_REFRESH or alpha < 1.0
+            changed = corr > self.SSN_SWITCH and self._reselect()
+            if changed:
+                self.residual(x, free_np)       # the residual depends on the frozen set
+            if changed or refresh:
+                inv = self._factor(free, refresh=refresh)
+                rep.factorisations += 1
+                dun = self._solve_du(inv)
+                new = self._corr(scales)
+            corr = new
         rep.reason = f"no convergence in {self.maxit} iterations (last correction {corr:.2e})"
         return rep
 

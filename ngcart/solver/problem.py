@@ -119,6 +119,10 @@ class BiphasicProblem:
         """Platen force of the specimen, positive in compression (N, or N/mm in plane strain)."""
         return self.force_factor * InnerProduct(self._f_force, self.gf.vec)
 
+    def force_gradient(self) -> np.ndarray:
+        """d(force)/d(state): the force is linear in the state, force_factor <f_force, x>."""
+        return self.force_factor * self._f_force.FV().NumPy()
+
     @property
     def fluid_force(self) -> float:
         """Pore-pressure share of the platen force (same units as :attr:`force`)."""

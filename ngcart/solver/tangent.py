@@ -83,6 +83,7 @@ class TangentLinear:
         prob = self.problem
         x = prob.gf.vec
         mask = None
+        grad = prob.force_gradient()          # d(force)/d(state) at the converged state
         for name in self.names:
             self.forms[name].Apply(x, self._rhs)
             self.hist_forms[name].Apply(x, self._tmp)      # no trial dependence: x is a dummy
@@ -97,6 +98,5 @@ class TangentLinear:
             s1, s2 = self.s_hist[name]
             s2.vec.data = s1.vec
             s1.vec.FV().NumPy()[:] = s.FV().NumPy()[prob.blocks["u"]]
-            self.force[name].append(prob.force_factor * float(np.dot(
-                prob._f_force.FV().NumPy(), s.FV().NumPy())))
+            self.force[name].append(float(np.dot(grad, s.FV().NumPy())))
             self.delta[name].append(float(s[prob.delta_dof]))

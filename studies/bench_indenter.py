@@ -1,0 +1,202 @@
+"""Benchmark of the rigid-cylinder indentation device (ngcart.solver.indentation).
+
+(i)  stationary: 2 s ramp to 10 % of the thickness (0.15 mm on a 1.5 mm x 10 mm strip, R = 5 mm),
+     hold to 182 s, displacement control.  Target: < 30 s wall.
+(ii) sliding: 0.5 N/mm force control (1 s ramp, then held) on a 25 mm strip, the indenter
+     reciprocating +-4 mm at 4 mm/s for 23 cycles (92 s).  Target: < 10 min wall.
+Both with "condition E": finite strain + depth_modulus + strain_permeability + fibrils
+(directions x, y), E = 0.44 MPa, nu = 0.125, k0 = 0.02943 mm^4/(N s), seepage 1 mm^3/(N s).
+
+    python studies/bench_indenter.py              # the full benchmark (hf 0.1 mm, order 1)
+    python studies/bench_indenter.py --quick      # coarse mesh, short runs (< 60 s)
+    python studies/bench_indenter.py --only ii --tstop 3   # the slide to t = 3 s, extrapolated
+    python studies/bench_indenter.py --only i --hf 0.05 --order 1 --rtol 1e-3
+
+Single-threaded (ngsolve.SetNumThreads(1)); wall and CPU (process) time are both reported.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+
+# one BLAS thread (set before numpy is imported): a second OpenBLAS thread only spins on this
+# 2-core machine and slows the residual evaluations down 2x
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import numpy as np
+import ngsolve as ngs
+
+import geometries
+from ngcart.effects import make_effect
+from ngcart.model import Biphasic
+from ngcart.protocol import LoadHistory
+from ngcart.slide import reciprocating
+from ngcart.solver import stepper
+from ngcart.solver.indentation import IndentationProblem
+
+TARGET_I = 30.0       # s wall, stationary run
+TARGET_II = 600.0     # s wall, 23-cycle slide
+R, H = 5.0, 1.5
+#: True when the run uses the settings the targets refer to (hf 0.1 mm, order 1, rtol 1e-3)
+OFFICIAL = [True]
+
+
+def condition_e():
+    effects = [make_effect("depth_modulus"), make_effect("strain_permeability"),
+               make_effect("fibrils", options={"directions": ["x", "y"]})]
+    return Biphasic("finite", effects=effects, E=0.44, nu=0.125, k0=0.02943, depth_s=1.0,
+                    M=38.0, e0=4.0, K=3.5)
+
+
+def _report(name, prob, tr, wall, cpu, setup, target, extra=""):
+    st = tr.stats
+    fls = tr.fluid_force / np.where(tr.force > 0, tr.force, 1.0)
+    out = {"wall": wall, "cpu": cpu, "setup": setup, "steps": st["steps"],
+           "rejected": st["rejected"], "cutbacks": st["cutbacks"],
+           "newton": st["newton_iterations"], "factorisations": st["factorisations"],
+           "dofs": prob.ndof, "timers": st["timers"], "stats": dict(prob.stats)}
+    print(f"\n== ({name}) {prob.ndof} dofs, order {prob.order}")
+    print(f"   wall {wall:.1f} s (setup {setup:.1f} s), cpu {cpu:.1f} s")
+    print(f"   steps {st['steps']} accepted, {st['rejected']} rejected, {st['cutbacks']} cut back;"
+          f" Newton iterations {st['newton_iterations']}, factorisations {st['factorisations']}")
+    print(f"   timers (s): " + ", ".join(f"{k} {v:.2f}" for k, v in st["timers"].items())
+          + f"; device {dict(prob.stats)}")
+    print("   " + extra)
+    ok = wall < target
+    note = "" if OFFICIAL[0] else " [not the benchmark's settings: indicative only]"
+    print(f"   target: wall < {target:.0f} s -> {'MET' if ok else 'NOT MET'} ({wall:.1f} s){note}")
+    out["met"] = ok
+    return out, fls
+
+
+def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, L=10.0, target=TARGET_I):
+    t0, c0 = time.perf_counter(), time.process_time()
+    mesh = geometries.indentation_strip(L, H, maxh=0.3, fine_maxh=hf, fine_zone=(-2.0, 2.0),
+                                        fine_depth=0.5)
+    prob = IndentationProblem(mesh, condition_e(), radius=R, thickness=H, order=order)
+    setup = time.perf_counter() - t0
+    hist = LoadHistory(np.array([0.0, ramp, tend]), np.array([0.0, 0.1 * H, 0.1 * H]))
+    tr = stepper.integrate(prob, hist, control="displacement", rtol=rtol)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    i = int(np.argmax(tr.force))
+    iramp = int(np.argmin(np.abs(tr.time - ramp)))
+    fls = tr.fluid_force / np.where(tr.force > 0, tr.force, 1.0)
+    extra = (f"peak force {tr.force[i]:.6g} N/mm at t = {tr.time[i]:.4g} s; FLS at the peak "
+             f"{fls[i]:.5f}, at the end of the ramp {fls[iramp]:.5f}, at t = {tr.time[-1]:g} s "
+             f"{fls[-1]:.5f}; force at the end {tr.force[-1]:.6g}")
+    out, _ = _report("i: stationary ramp + hold", prob, tr, wall, cpu, setup, target, extra)
+    out.update(fpeak=float(tr.force[i]), fls_peak=float(fls[i]), fls_ramp=float(fls[iramp]),
+               fls_end=float(fls[-1]))
+    return out
+
+
+def run_sliding(hf, order, rtol, cycles, load=0.5, L=25.0, stroke=4.0, speed=4.0,
+                target=TARGET_II, progress=True, tstop=None):
+    t0, c0 = time.perf_counter(), time.process_time()
+    zone = stroke + 3.2
+    mesh = geometries.indentation_strip(L, H, maxh=0.3, fine_maxh=hf, fine_zone=(-zone, zone),
+                                        fine_depth=0.5)
+    path = reciprocating(stroke, speed, cycles, start=1.0)
+    prob = IndentationProblem(mesh, condition_e(), radius=R, thickness=H, order=order, path=path)
+    setup = time.perf_counter() - t0
+    T_full = float(path.times[-1])
+    T = min(T_full, tstop) if tstop else T_full      # stop early (then extrapolate)
+    hist = LoadHistory(np.array([0.0, 1.0, T]), np.array([0.0, load, load]))
+    last = [time.perf_counter()]
+
+    at_ramp_end = [None]
+
+    def prog(t, te, s):
+        if at_ramp_end[0] is None and t >= 1.0 - 1e-12:
+            at_ramp_end[0] = time.perf_counter() - t0
+        if progress and time.perf_counter() - last[0] > 30:
+            last[0] = time.perf_counter()
+            print(f"   ... t = {t:.3f}/{te:g} s, step {s}, wall {last[0] - t0:.0f} s, "
+                  f"cpu {time.process_time() - c0:.0f} s", flush=True)
+    tr = stepper.integrate(prob, hist, control="force", rtol=rtol, progress=prog)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    fls = tr.fluid_force / np.where(tr.force > 0, tr.force, 1.0)
+    i1 = int(np.argmin(np.abs(tr.time - 1.0)))
+    hold = tr.time >= 1.0
+    err = float(np.max(np.abs(tr.force[hold] / load - 1.0), initial=0.0))
+    i = int(np.argmax(tr.force))
+    slide_steps = int(np.sum(tr.time > 1.0))
+    per = (wall - setup) / max(1, tr.stats["steps"] + tr.stats["rejected"])
+    extra = (f"peak force {tr.force[i]:.6g} N/mm; FLS at the end of the ramp (1 s) {fls[i1]:.5f}, "
+             f"at t = {tr.time[-1]:g} s {fls[-1]:.5f}; depth at the end {tr.delta[-1]:.6f} mm; "
+             f"load held to {err:.1e}; {slide_steps} sliding steps, {per * 1e3:.0f} ms per step")
+    full = cycles == 23 and T == T_full
+    tgt = target if full else target * T / 93.0
+    name = "ii: sliding, force control" + ("" if full else f", {cycles} cycles to t = {T:g} s "
+                                                            f"(target scaled to {tgt:.0f} s)")
+    out, _ = _report(name, prob, tr, wall, cpu, setup, tgt, extra)
+    if not full:
+        # the slide's cost per simulated second (after the 1 s ramp) times 92 s
+        ramp = int(np.searchsorted(tr.time, 1.0))
+        print(f"   steps: {ramp} in the ramp, {slide_steps} sliding (mean dt "
+              f"{(T - 1.0) / max(1, slide_steps):.3g} s; the slide CFL limit is "
+              f"{prob.h_contact / speed:.3g} s)")
+        if T > 1.0 and at_ramp_end[0] is not None:
+            w1 = at_ramp_end[0]
+            est = w1 + (wall - w1) * 92.0 / (T - 1.0)
+            print(f"   wall {w1:.1f} s to the end of the ramp, then {wall - w1:.1f} s for "
+                  f"{T - 1.0:.3g} s of sliding: extrapolated to 23 cycles (92 s of sliding) "
+                  f"~{est:.0f} s wall -> target {'MET' if est < target else 'NOT MET'}")
+            out["extrapolated"] = est
+    out.update(fpeak=float(tr.force[i]), fls_ramp=float(fls[i1]), fls_end=float(fls[-1]),
+               load_error=err, ms_per_step=per * 1e3)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="coarse mesh, few cycles (< 60 s)")
+    ap.add_argument("--hf", type=float, default=None, help="element size under the indenter (mm)")
+    ap.add_argument("--order", type=int, default=1)
+    ap.add_argument("--cycles", type=int, default=None)
+    ap.add_argument("--rtol", type=float, default=1e-3, help="time-step tolerance (quick: 1e-2)")
+    ap.add_argument("--only", choices=("i", "ii"), default=None)
+    ap.add_argument("--tstop", type=float, default=None,
+                    help="stop the slide (ii) at this time (s) and extrapolate")
+    ap.add_argument("--threads", type=int, default=1)
+    a = ap.parse_args(argv)
+    ngs.SetNumThreads(a.threads)
+    hf = a.hf or (0.3 if a.quick else 0.1)
+    if a.quick and a.rtol == 1e-3:
+        a.rtol = 1e-2
+    cycles = a.cycles or (1 if a.quick else 23)
+    OFFICIAL[0] = not a.quick and hf == 0.1 and a.order == 1 and a.rtol == 1e-3
+    print(f"bench_indenter: hf {hf} mm, order {a.order}, rtol {a.rtol}, cycles {cycles}, "
+          f"threads {a.threads}" + (" (quick)" if a.quick else ""))
+    print(f"targets: (i) < {TARGET_I:.0f} s wall, (ii) < {TARGET_II:.0f} s wall for 23 cycles "
+          f"(hf 0.1 mm, order 1)")
+    res = {}
+    with ngs.TaskManager() if a.threads > 1 else _null():
+        if a.only in (None, "i"):
+            res["i"] = run_stationary(hf, a.order, a.rtol,
+                                      tend=2.5 if a.quick else 182.0)
+        if a.only in (None, "ii"):
+            res["ii"] = run_sliding(hf, a.order, a.rtol, cycles,
+                                    tstop=a.tstop or (1.05 if a.quick else None))
+    print("\nsummary:")
+    for k, r in res.items():
+        ext = f", extrapolated to the full run ~{r['extrapolated']:.0f} s" if "extrapolated" in r else ""
+        print(f"   ({k}) wall {r['wall']:.1f} s, cpu {r['cpu']:.1f} s, target "
+              f"{'MET' if r['met'] else 'NOT MET'}{ext}")
+    return res
+
+
+class _null:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+if __name__ == "__main__":
+    main()

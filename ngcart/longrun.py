@@ -79,7 +79,7 @@ class Progress:
 
 
 def run_long(problem, run, control: str, *, out=None, rtol: float = 1e-3,
-             newton_tol: float = 1e-9, resume: bool = False,
+             newton_tol: float = 1e-9, resume: bool = False, dt0: float | None = None,
              checkpoint_steps: int | None = None, recorder=None, progress: bool = True,
              stop_after_steps: int | None = None):
     """Integrate ``run`` on ``problem`` with checkpoints in ``out`` (None: no checkpoints).
@@ -88,6 +88,7 @@ def run_long(problem, run, control: str, *, out=None, rtol: float = 1e-3,
     or return its stored result if the run had finished.  Checkpoints need a device with
     ``state_dict()``/``load_state()`` (the indenter); other devices resume whole runs only.
 
+    dt0: the stepper's first step (s; None: its default; a resumed run continues with its own).
     checkpoint_steps: accepted steps between checkpoints (default: the module's CHECKPOINT_STEPS).
     recorder: an ``on_step(problem, t)`` callable with ``state()``/``restore()`` (e.g.
     :class:`ngcart.outputs.IndentationRecorder`).  stop_after_steps: stop (raising
@@ -140,7 +141,8 @@ def run_long(problem, run, control: str, *, out=None, rtol: float = 1e-3,
 
     try:
         traj = integrate(problem, run.history, control=control, rtol=rtol, newton_tol=newton_tol,
-                         on_step=on_step, progress=bar, checkpoint=checkpoint, resume=state)
+                         on_step=on_step, progress=bar, checkpoint=checkpoint, resume=state,
+                         dt0=dt0)
     finally:
         bar.close()
     if done is not None:

@@ -1,0 +1,253 @@
+"""Convergence of the indentation observables: mesh size under the indenter, order, time tolerance.
+
+Two cases (``ngcart.paper`` set-ups, plane strain, R = 5 mm, thickness 1.5 mm):
+
+* stationary -- condition E (Table 1 model), displacement control, 10 % (0.15 mm) in 2 s (the
+  fastest ramp of ``paper.speeds_experiment``), held to ``--hold-to`` s (default 20): peak force
+  [N/mm], fluid load support W_p/W at the peak [-], force at the end [N/mm];
+* sliding -- ``--sliding-condition`` (default E), force control 0.5 N/mm (1 s ramp) and
+  ``--cycles`` reciprocating cycles (default 2: a few cycles, not the paper's 23; t_end = 1 + 4
+  cycles s): W_p/W at the end of the ramp, at the end and averaged over the last cycle [-],
+  indenter depth at the end [mm].
+
+Sweeps, each about the base point (hf = 0.1 mm, order 1, rtol = 1e-3): hf under the indenter
+(``--hf-levels``), Taylor-Hood order k (``--orders``), time-step tolerance rtol (``--rtols``).
+For a sweep of three or more levels the observed order p and the extrapolated value are
+Richardson's (q = q* + C x^p, solved for p from the last three levels; x = hf or rtol); when the
+differences do not decrease monotonically the finest level is the reference.  Printed per
+quantity: the values, the error of every level against the reference, p, and the resolution
+needed for 1 % accuracy, x_1% = (0.01 |q*| / |C|)^(1/p) (or "finest within 1 %" / "not reached").
+
+Every run is cached in ``--out``/runs/<key>.json (re-running recomputes nothing finished);
+summary.json has the tables with units.
+
+    python studies/convergence_indentation.py [--cases stationary,sliding] [--quick] [--out DIR]
+
+``--quick``: coarse levels (stationary: E held to 4 s at hf 0.5/0.35/0.25, rtol 5e-2/2e-2/1e-2;
+sliding: condition A -- the fibril models fail at the first force-controlled step on such coarse
+meshes -- over 1 s of sliding at hf 0.4/0.3/0.2), order sweep 1, 2; the tests run it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+for p in (ROOT, ROOT / "studies"):
+    if str(p) not in sys.path:
+        sys.path.insert(0, str(p))
+
+from ngcart import paper  # noqa: E402
+from ngcart.results import write_json  # noqa: E402
+
+import sliding_load_support as sls  # noqa: E402
+
+BASE = dict(hf=0.1, order=1, rtol=1e-3)
+FULL = {"stationary": dict(hf_levels=(0.2, 0.1, 0.05), orders=(1, 2), rtols=(1e-2, 3e-3, 1e-3, 3e-4),
+                           hold_to=20.0, condition="E"),
+        "sliding": dict(hf_levels=(0.2, 0.1, 0.05), orders=(1, 2), rtols=(1e-2, 3e-3, 1e-3),
+                        cycles=2, t_end=None, condition="E")}
+QUICK = {"stationary": dict(hf_levels=(0.5, 0.35, 0.25), orders=(1, 2), rtols=(5e-2, 2e-2, 1e-2),
+                            hold_to=4.0, condition="E", base=dict(hf=0.35, order=1, rtol=2e-2)),
+         "sliding": dict(hf_levels=(0.4, 0.3, 0.2), orders=(1, 2), rtols=(5e-2, 2e-2, 1e-2),
+                         cycles=1, t_end=2.0, condition="A", base=dict(hf=0.3, order=1, rtol=2e-2))}
+QUANTITIES = {"stationary": [("peak_force", "N/mm"), ("fls_at_peak", "-"), ("final_force", "N/mm")],
+              "sliding": [("fls_ramp_end", "-"), ("fls_end", "-"), ("fls_mean_last_cycle", "-"),
+                          ("depth_end", "mm")]}
+
+
+# ----------------------------------------------------------------------------- runs
+
+def run_stationary(settings: dict, out: Path, *, progress=False, log=print) -> dict:
+    """Condition ``settings['condition']``, 10 % in 2 s held to settings['hold_to'] (cached)."""
+    from ngcart.setups import MeshOptions, build_problem
+    from ngcart.solver.stepper import integrate
+    key = (f"stationary_{settings['condition']}_hf{settings['hf']:g}_k{settings['order']}"
+           f"_rtol{settings['rtol']:g}_T{settings['hold_to']:g}")
+    cache = out / "runs" / f"{key}.json"
+    if cache.is_file():
+        data = json.loads(cache.read_text())
+        if data.get("settings") == settings:
+            log(f"  {key}: cached")
+            return data
+    exp = paper.speeds_experiment(ramps=(2.0,), hold_to=settings["hold_to"])
+    model, _ = paper.condition(settings["condition"])
+    t0 = time.perf_counter()
+    prob = build_problem(exp.specimen, exp.test, model,
+                         MeshOptions(maxh=settings["hf"], order=settings["order"]), runs=exp.runs)
+    tr = integrate(prob, exp.runs[0].history, control="displacement", rtol=settings["rtol"],
+                   dt0=settings.get("dt0"))
+    i = int(np.argmax(tr.force))
+    data = {"settings": settings, "key": key, "ndof": prob.ndof, "steps": int(tr.stats["steps"]),
+            "wall_time_s": time.perf_counter() - t0,
+            "values": {"peak_force": float(tr.force[i]),
+                       "fls_at_peak": float(tr.fluid_force[i] / tr.force[i]),
+                       "final_force": float(tr.force[-1])}}
+    write_json(cache, data)
+    log(f"  {key}: {data['ndof']} dofs, {data['steps']} steps, {data['wall_time_s']:.0f} s")
+    return data
+
+
+def run_sliding(settings: dict, out: Path, *, progress=False, log=print) -> dict:
+    s = {"hf": settings["hf"], "order": settings["order"], "rtol": settings["rtol"],
+         "cycles": settings["cycles"], "dt0": settings.get("dt0")}
+    if settings.get("t_end"):
+        s["t_end"] = settings["t_end"]
+    r = sls.run_case(settings["condition"], "sliding", s, out, progress=progress, log=log,
+                     snapshot=False)
+    sm = r["summary"]
+    return {"settings": settings, "key": r["key"], "ndof": r["ndof"], "steps": r["steps"],
+            "wall_time_s": r["wall_time_s"],
+            "values": {"fls_ramp_end": sm["ramp_end"]["fls"], "fls_end": sm["end"]["fls"],
+                       "fls_mean_last_cycle": sm["fls_mean_last_cycle"],
+                       "depth_end": sm["end"]["depth"]}}
+
+
+RUNNERS = {"stationary": run_stationary, "sliding": run_sliding}
+
+
+# ----------------------------------------------------------------------------- analysis
+
+def richardson(x, q):
+    """(q*, p, C) of q = q* + C x^p from the last three levels (x decreasing), or None when the
+    differences are not monotone (no asymptotic range)."""
+    from scipy.optimize import brentq
+    if len(x) < 3:
+        return None
+    (x1, x2, x3), (q1, q2, q3) = x[-3:], q[-3:]
+    d12, d23 = q1 - q2, q2 - q3
+    if d12 == 0 or d23 == 0 or np.sign(d12) != np.sign(d23) or abs(d23) >= abs(d12):
+        return None
+    r = d12 / d23
+
+    def f(p):
+        return (x1 ** p - x2 ** p) / (x2 ** p - x3 ** p) - r
+
+    lo, hi = 0.05, 12.0
+    if f(lo) * f(hi) > 0:
+        return None
+    p = brentq(f, lo, hi)
+    C = d23 / (x2 ** p - x3 ** p)
+    return q3 - C * x3 ** p, p, C
+
+
+def analyse(levels, values, *, extrapolate=True):
+    """Reference (Richardson or finest), errors per level, p and the 1 % resolution."""
+    x = [float(v) for v in levels]
+    q = [float(v) for v in values]
+    rich = richardson(x, q) if extrapolate else None
+    if rich is not None:
+        ref, p, C = rich
+        kind = "Richardson"
+        need = (0.01 * abs(ref) / abs(C)) ** (1 / p) if C != 0 else math.inf
+    else:
+        ref, p, C, kind, need = q[-1], None, None, "finest", None
+    err = [abs(v - ref) / abs(ref) if ref else math.nan for v in q]
+    if need is None:
+        # without a model of the error: is the finest level within 1 % of the one before?
+        if len(q) < 2:
+            need_text = "one level only"
+        elif abs(q[-1] - q[-2]) <= 0.01 * abs(q[-1]):
+            need_text = "finest within 1 % of previous"
+        else:
+            need_text = "not reached (refine further)"
+    else:
+        need_text = f"{need:.3g}"
+    return {"levels": x, "values": q, "reference": ref, "reference_kind": kind, "p": p,
+            "errors": err, "x_for_1pct": need, "x_for_1pct_text": need_text}
+
+
+def sweeps_for(case: str, cfg: dict, base: dict):
+    """(sweep name, level values, settings per level)."""
+    common = {k: v for k, v in cfg.items() if k in ("hold_to", "cycles", "t_end", "condition")}
+    common["dt0"] = sls.DT0
+    out = []
+    out.append(("hf", list(cfg["hf_levels"]),
+                [dict(common, hf=float(h), order=base["order"], rtol=base["rtol"])
+                 for h in cfg["hf_levels"]]))
+    out.append(("order", list(cfg["orders"]),
+                [dict(common, hf=base["hf"], order=int(k), rtol=base["rtol"]) for k in cfg["orders"]]))
+    out.append(("rtol", list(cfg["rtols"]),
+                [dict(common, hf=base["hf"], order=base["order"], rtol=float(r)) for r in cfg["rtols"]]))
+    return out
+
+
+def print_case(case, tables, out=print):
+    for sweep, rows in tables.items():
+        out(f"\n### {case}: sweep of {sweep}\n")
+        qnames = [q for q, _ in QUANTITIES[case]]
+        head = " | ".join(f"{q} [{u}]" for q, u in QUANTITIES[case])
+        out(f"| {sweep} | dofs | steps | wall [s] | {head} |")
+        out("|---|---|---|---|" + "---|" * len(qnames))
+        an = rows["analysis"]
+        for i, run in enumerate(rows["runs"]):
+            cells = " | ".join(f"{an[q]['values'][i]:.5g} ({100 * an[q]['errors'][i]:.2g} %)"
+                               for q in qnames)
+            out(f"| {an[qnames[0]]['levels'][i]:g} | {run['ndof']} | {run['steps']} | "
+                f"{run['wall_time_s']:.0f} | {cells} |")
+        out("| **reference** | | | | " + " | ".join(
+            f"{an[q]['reference']:.5g} ({an[q]['reference_kind']}"
+            + (f", p = {an[q]['p']:.2f}" if an[q]['p'] else "") + ")" for q in qnames) + " |")
+        out(f"| **{sweep} for 1 %** | | | | "
+            + " | ".join(an[q]["x_for_1pct_text"] for q in qnames) + " |")
+        out("\n(in brackets: relative error against the reference)")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cases", default="stationary,sliding")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--hf-levels", type=str, default=None, help="comma list, mm, coarse to fine")
+    ap.add_argument("--orders", type=str, default=None, help="comma list")
+    ap.add_argument("--rtols", type=str, default=None, help="comma list, loose to tight")
+    ap.add_argument("--hold-to", type=float, default=None, dest="hold_to")
+    ap.add_argument("--cycles", type=int, default=None)
+    ap.add_argument("--sliding-condition", default=None)
+    ap.add_argument("--out", type=Path, default=ROOT / "studies" / "output" / "convergence_indentation")
+    args = ap.parse_args(argv)
+    cases = [c.strip() for c in args.cases.split(",") if c.strip()]
+    if not cases or any(c not in RUNNERS for c in cases):
+        ap.error("--cases: stationary and/or sliding")
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {"study": "convergence_indentation", "quick": args.quick, "cases": {},
+               "units": {"hf": "mm", "order": "-", "rtol": "-", "hold_to": "s", "t_end": "s",
+                         **{q: u for c in QUANTITIES.values() for q, u in c}}}
+    for case in cases:
+        cfg = dict((QUICK if args.quick else FULL)[case])
+        base = cfg.pop("base", BASE)
+        if args.hf_levels:
+            cfg["hf_levels"] = tuple(float(v) for v in args.hf_levels.split(","))
+        if args.orders:
+            cfg["orders"] = tuple(int(v) for v in args.orders.split(","))
+        if args.rtols:
+            cfg["rtols"] = tuple(float(v) for v in args.rtols.split(","))
+        if args.hold_to is not None and case == "stationary":
+            cfg["hold_to"] = args.hold_to
+        if args.cycles is not None and case == "sliding":
+            cfg["cycles"], cfg["t_end"] = args.cycles, None
+        if args.sliding_condition and case == "sliding":
+            cfg["condition"] = paper._check(args.sliding_condition)
+        print(f"{case}: {cfg}, base {base}")
+        tables = {}
+        for sweep, levels, settings in sweeps_for(case, cfg, base):
+            runs = [RUNNERS[case](s, out) for s in settings]
+            an = {q: analyse(levels, [r["values"][q] for r in runs], extrapolate=sweep != "order")
+                  for q, _ in QUANTITIES[case]}
+            tables[sweep] = {"runs": runs, "analysis": an}
+        print_case(case, tables)
+        summary["cases"][case] = {"config": {k: v for k, v in cfg.items()}, "base": base,
+                                  "sweeps": tables}
+    path = write_json(out / "summary.json", summary)
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

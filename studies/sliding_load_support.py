@@ -1,0 +1,502 @@
+"""Fluid load support under a stationary and a sliding cylinder: the paper's Fig. 8-10 in ngcart.
+
+The paper's conditions A-E (``ngcart.paper``; A homogeneous, B + depth-dependent modulus,
+C = B + compaction effect on permeability, D = B + fibrils, E all three; finite strain, Table 1)
+under its sliding test (``paper.sliding_experiment``): force control, 0.5 N/mm by a 1 s ramp, held
+to t = 93 s, on a 1.5 mm x 25 mm plane-strain strip; the sliding run reciprocates the loaded
+indenter at 4 mm/s over +-4 mm, 23 cycles from t = 1 s.  Two runs of the device per condition
+(stationary, sliding); the fluid load support W_p/W is read
+
+  (a) at the end of the 1 s ramp (t = 1 s, from the stationary run; the sliding run's ramp is the
+      same and its value is printed as a check),
+  (c) "at 92 s" stationary and (d) "at 92 s" sliding: 92 s after the ramp, t = 93 s, where the
+      sliding indenter is back at the centre after 23 cycles, moving right (paper Sec. 3.3:
+      "The time period of 92 s means that the indenter locates at the horizontal center of the
+      tissue surface after 23 cycles").  The mean over the last cycle is printed too.
+
+Next to every W_p/W the effective friction mu_eff = mu_eq [1 - (1 - phi) W_p/W]
+(``ngcart.outputs.effective_friction``, mu_eq = 0.2, phi = 0).  Outputs in ``--out``:
+fls_bars.png (like Fig. 8), flow_fields.png (Darcy flux near the indenter at the end, like Fig. 9),
+surface_seepage.png (seepage c_s p along the surface, like Fig. 10), fls_time.png, summary.json
+(values with units, the claims table), summary.csv, and runs/<case>.json + .csv per run (a cache:
+finished runs are not recomputed).  ``--resume`` continues killed runs from their checkpoints
+(``ngcart.longrun.run_long``, every 50 steps in checkpoints/).
+
+The paper's claims checked (printed with the numbers they rest on):
+  (a) at 1 s, B > A (the modulus distribution raises the fluid support) and D > B (fibrils do);
+  (b) at 92 s stationary, C and E above A, B and D (compaction sustains the fluid support);
+  (c) sliding raises the fluid support against stationary for every condition except C, and
+      drastically for D (read here: D gains the most);
+  (d) E is highest both stationary and sliding.
+
+    python studies/sliding_load_support.py [--conditions ABCDE] [--modes stationary,sliding]
+        [--cycles 23] [--hf 0.1] [--order 1] [--rtol 1e-3] [--out DIR] [--resume] [--quick]
+
+``--quick``: hf 0.3 mm, order 1, rtol 2e-2, half a second of sliding (0 -> +2 mm, t_end = 1.5 s); the
+tests run it.  ``--t-end`` ends the runs earlier than 1 + 4 cycles s.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from ngcart import paper  # noqa: E402
+from ngcart.outputs import (MU_EQ, PHI, FieldEvaluator, IndentationRecorder,  # noqa: E402
+                            effective_friction, surface_seepage, write_table_csv)
+from ngcart.results import write_atomic, write_json  # noqa: E402
+
+MODES = ("stationary", "sliding")
+DEFAULTS = dict(hf=0.1, order=1, rtol=1e-3, cycles=paper.SLIDING_CYCLES, dt0=1e-4)
+#: quick: half a second of sliding, 0 -> +2 mm (t_end = 1.5 s; B at hf 0.3 fails at t = 1.92 s,
+#: near the first reversal: "Newton did not converge ... last correction 1.44e-05")
+QUICK = dict(hf=0.3, order=1, rtol=2e-2, cycles=1, dt0=1e-4, t_end=1.5)
+#: first time step (s).  The stepper's default (1e-5 of the ramp) fails with the fibril models on
+#: some meshes: at loads that small the tension-only kink of every fibre (strains ~ 0) makes the
+#: Newton corrections stall just above the tolerance at any step size (measured: D at hf 0.2 and
+#: E at hf 0.3 under force control, E at hf 0.1 under displacement control); 1e-4 s or 1e-3 s
+#: starts above that regime and the error control takes over from the second step.
+DT0 = 1e-4
+CYCLE = 4 * paper.SLIDING_AMPLITUDE / paper.SLIDING_SPEED        # 4 s
+UNITS = {"fls": "-", "W": "N/mm", "W_p": "N/mm", "mu_eff": "-", "depth": "mm", "time": "s",
+         "halfwidth": "mm", "hf": "mm", "rtol": "-", "wall": "s", "flux": "mm/s",
+         "seepage": "mm/s (c_s p, outflow per reference area)", "pore_pressure": "MPa"}
+
+
+# ----------------------------------------------------------------------------- one run
+
+def flow_snapshot(problem, t: float, *, half_width: float = 3.0, nx: int = 49, ny: int = 13):
+    """Darcy flux w = -k grad_x p (mm/s) and pore pressure on a grid near the indenter (reference
+    and current coordinates) and the surface seepage c_s p along the top (Fig. 9-10 data)."""
+    mesh, h = problem.mesh, problem.thickness
+    xc = float(problem.xc.Get())
+    lo, hi = problem._xmin, problem._xmax
+    xs = np.linspace(max(lo + 1e-6, xc - half_width), min(hi - 1e-6, xc + half_width), nx)
+    ys = np.linspace(h / (2 * ny), h * (1 - 1e-4), ny)
+    X, Y = (a.ravel() for a in np.meshgrid(xs, ys))
+    pts = mesh(X, Y)
+    ev = FieldEvaluator(problem)
+    w = np.asarray(ev.flux(pts)).reshape(-1, 3)[:, :2]
+    u = np.asarray(problem.gf.components[0](pts)).reshape(-1, 2)
+    p = np.asarray(problem.gf.components[1](pts)).ravel()
+    sx, sxc, seep, sealed = surface_seepage(problem)
+    keep = np.abs(sx - xc) <= half_width
+    return {"time": float(t), "indenter_x": xc, "depth": float(problem.delta),
+            "radius": float(problem.radius), "thickness": float(h),
+            "grid": {"x_ref": X.tolist(), "y_ref": Y.tolist(), "x": (X + u[:, 0]).tolist(),
+                     "y": (Y + u[:, 1]).tolist(), "wx": w[:, 0].tolist(), "wy": w[:, 1].tolist(),
+                     "pore_pressure": p.tolist()},
+            "surface": {"x_ref": sx[keep].tolist(), "x": sxc[keep].tolist(),
+                        "seepage": seep[keep].tolist(), "sealed": sealed[keep].astype(int).tolist()}}
+
+
+class SnapshotRecorder(IndentationRecorder):
+    """The indentation recorder plus flow snapshots at chosen times (kept in its checkpoint state)."""
+
+    def __init__(self, *, snapshot_times=(), **kw):
+        super().__init__(**kw)
+        self.snapshot_times = sorted(float(t) for t in snapshot_times)
+        self.snapshots: list[dict] = []
+
+    def __call__(self, problem, t):
+        super().__call__(problem, t)
+        tol = 1e-9 * max(1.0, abs(t))
+        while len(self.snapshots) < len(self.snapshot_times) and \
+                t >= self.snapshot_times[len(self.snapshots)] - tol:
+            self.snapshots.append(flow_snapshot(problem, t))
+
+    def state(self):
+        return dict(super().state(), snapshots=self.snapshots)
+
+    def restore(self, state):
+        super().restore(state)
+        self.snapshots = list(state.get("snapshots", []))
+
+
+def value_at(table, t: float, column: str) -> float:
+    """``column`` at time t (the stepper lands on the ramp end; else linear interpolation)."""
+    return float(np.interp(t, table["time"], table[column]))
+
+
+def summarise(table: dict, *, t_ramp: float, t_end: float, moving: bool) -> dict:
+    """FLS, W, W_p and mu_eff at the ramp end and at the end; mean FLS over the last cycle."""
+    def at(t):
+        W, Wp = value_at(table, t, "force"), value_at(table, t, "fluid_force")
+        fls = Wp / W if W > 0 else 0.0
+        return {"time": t, "W": W, "W_p": Wp, "fls": fls,
+                "mu_eff": float(effective_friction(fls, MU_EQ, PHI)),
+                "depth": value_at(table, t, "depth"),
+                "halfwidth": value_at(table, t, "contact_halfwidth")}
+    t, f = table["time"], table["fluid_load_support"]
+    t0 = max(t_ramp, t_end - CYCLE)
+    m = (t >= t0 - 1e-9)
+    mean = float(np.trapezoid(f[m], t[m]) / (t[m][-1] - t[m][0])) if m.sum() > 1 else float(f[-1])
+    return {"ramp_end": at(t_ramp), "end": at(t_end), "fls_mean_last_cycle": mean,
+            "mu_eff_mean_last_cycle": float(effective_friction(mean, MU_EQ, PHI)),
+            "moving": moving}
+
+
+def case_key(cond: str, mode: str, s: dict) -> str:
+    return (f"{cond}_{mode}_hf{s['hf']:g}_k{s['order']}_rtol{s['rtol']:g}_c{s['cycles']}"
+            + (f"_T{s['t_end']:g}" if s.get("t_end") else "")
+            + (f"_dt{s['dt0']:g}" if s.get("dt0") else ""))
+
+
+def run_case(cond: str, mode: str, settings: dict, out: Path, *, resume=False, progress=True,
+             log=print, snapshot=True) -> dict:
+    """One run of the device (condition, stationary|sliding); cached in out/runs/<key>.json."""
+    from ngcart import longrun
+    from ngcart.setups import MeshOptions, build_problem
+    key = case_key(cond, mode, settings)
+    cache = out / "runs" / f"{key}.json"
+    if cache.is_file():
+        data = json.loads(cache.read_text())
+        if data.get("settings") == settings:
+            log(f"  {key}: cached ({cache.name})")
+            return data
+    moving = mode == "sliding"
+    exp = paper.sliding_experiment(moving, cycles=settings["cycles"], t_end=settings.get("t_end"))
+    run = exp.runs[0]
+    model, spec = paper.condition(cond)
+    t0 = time.perf_counter()
+    prob = build_problem(exp.specimen, exp.test, model,
+                         MeshOptions(maxh=settings["hf"], order=settings["order"]), runs=exp.runs)
+    t_end = run.history.t_end
+    rec = SnapshotRecorder(snapshot_times=[t_end] if snapshot else [])
+    ckdir = out / "checkpoints" / key
+    done = getattr(longrun, "finished_path", None)
+    can_resume = resume and (longrun.checkpoint_path(ckdir, run).is_file()
+                             or (done is not None and done(ckdir, run).is_file()))
+    traj = longrun.run_long(prob, run, "force", dt0=settings.get("dt0"), out=ckdir,
+                            rtol=settings["rtol"], resume=can_resume, recorder=rec, progress=progress)
+    wall = time.perf_counter() - t0
+    table = rec.table()
+    summary = summarise(table, t_ramp=paper.SLIDING_RAMP, t_end=t_end, moving=moving)
+    data = {"condition": cond, "mode": mode, "settings": settings, "key": key,
+            "effects": list(spec.effects), "ndof": prob.ndof, "wall_time_s": wall,
+            "resumed": bool(can_resume), "steps": int(traj.stats.get("steps", len(table["time"]))),
+            "newton_iterations": int(traj.stats.get("newton_iterations", 0)),
+            "summary": summary, "snapshots": rec.snapshots,
+            "table": {k: v.tolist() for k, v in table.items()}, "units": UNITS}
+    write_table_csv(out / "runs" / f"{key}.csv", table)
+    write_json(cache, data)
+    log(f"  {key}: {data['steps']} steps, {prob.ndof} dofs, {wall:.0f} s wall, "
+        f"FLS(1 s) {summary['ramp_end']['fls']:.4f}, FLS({t_end:g} s) {summary['end']['fls']:.4f}")
+    return data
+
+
+# ----------------------------------------------------------------------------- claims
+
+def claims(res: dict) -> list[dict]:
+    """The paper's four claims, each with its numbers and True/False (None: runs missing)."""
+    def fls(cond, mode, when):
+        r = res.get((cond, mode))
+        return None if r is None else r["summary"][when]["fls"]
+
+    out = []
+
+    def add(cid, text, holds, numbers):
+        out.append({"claim": cid, "text": text, "holds": holds, "numbers": numbers})
+
+    a = {c: fls(c, "stationary", "ramp_end") for c in "ABD"}
+    add("a", "at 1 s, B > A and D > B (modulus distribution and fibrils raise FLS)",
+        None if None in a.values() else bool(a["B"] > a["A"] and a["D"] > a["B"]),
+        {f"{c} 1 s": v for c, v in a.items()})
+    b = {c: fls(c, "stationary", "end") for c in "ABCDE"}
+    add("b", "at 92 s stationary, C and E above A, B, D (compaction sustains FLS)",
+        None if None in b.values() else bool(min(b["C"], b["E"]) > max(b["A"], b["B"], b["D"])),
+        {f"{c} stat": v for c, v in b.items()})
+    s = {c: fls(c, "sliding", "end") for c in "ABCDE"}
+    gain = {c: (None if s[c] is None or b[c] is None else s[c] - b[c]) for c in "ABCDE"}
+    ok = None
+    if None not in gain.values():
+        ok = bool(all(gain[c] > 0 for c in "ABDE") and gain["C"] <= 0
+                  and gain["D"] == max(gain.values()))
+    add("c", "sliding raises FLS vs stationary for all but C, drastically for D (D gains most)",
+        ok, {f"{c} slide-stat": v for c, v in gain.items()})
+    hs = None if None in b.values() else bool(b["E"] == max(b.values()))
+    hm = None if None in s.values() else bool(s["E"] == max(s.values()))
+    add("d", "E is highest both stationary and sliding",
+        None if hs is None or hm is None else bool(hs and hm),
+        {"E stat": b["E"], "max other stat": _max_other(b), "E slide": s["E"],
+         "max other slide": _max_other(s)})
+    return out
+
+
+def _max_other(d):
+    vals = [v for c, v in d.items() if c != "E" and v is not None]
+    return max(vals) if vals else None
+
+
+# ----------------------------------------------------------------------------- figures
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def fig_bars(res, conds, path: Path, t_end: float):
+    plt = _plt()
+    panels = [("(a) end of the 1 s ramp", "stationary", "ramp_end"),
+              (f"(c) stationary, {t_end - 1:g} s after the ramp", "stationary", "end"),
+              (f"(d) sliding, {t_end - 1:g} s after the ramp", "sliding", "end")]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4), sharey=True)
+    for ax, (title, mode, when) in zip(axes, panels):
+        xs = np.arange(len(conds))
+        for i, c in enumerate(conds):
+            r = res.get((c, mode))
+            if r is None:
+                continue
+            v = r["summary"][when]
+            ax.bar(i, v["W_p"], color="tab:blue", label="fluid" if i == 0 else None)
+            ax.bar(i, v["W"] - v["W_p"], bottom=v["W_p"], color="tab:gray",
+                   label="solid" if i == 0 else None)
+            ax.text(i, v["W"] * 1.01, f"{100 * v['fls']:.0f}%", ha="center", va="bottom")
+        ax.set_xticks(xs, conds)
+        ax.set_title(title, fontsize=10)
+        ax.set_ylim(0, 0.6)
+    axes[0].set_ylabel("load support (N/mm)")
+    axes[0].legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _indenter(ax, snap):
+    R, h, d, xc = snap["radius"], snap["thickness"], snap["depth"], snap["indenter_x"]
+    th = np.linspace(-0.8, 0.8, 200)
+    ax.plot(xc + R * np.sin(th), h + R - d - R * np.cos(th), "k-", lw=1)
+
+
+def fig_flow(res, conds, path: Path):
+    plt = _plt()
+    snaps = {k: r["snapshots"][-1] for k, r in res.items() if r.get("snapshots")}
+    if not snaps:
+        return None
+    modes = [m for m in MODES if any(k[1] == m for k in snaps)]
+    wmax = max(np.max(np.hypot(s["grid"]["wx"], s["grid"]["wy"])) for s in snaps.values())
+    fig, axes = plt.subplots(len(conds), len(modes), figsize=(6 * len(modes), 1.9 * len(conds)),
+                             squeeze=False, sharex=True)
+    for i, c in enumerate(conds):
+        for j, m in enumerate(modes):
+            ax = axes[i][j]
+            s = snaps.get((c, m))
+            if s is None:
+                ax.set_axis_off()
+                continue
+            g = s["grid"]
+            # one arrow scale for all panels (as in the paper's Fig. 9)
+            ax.quiver(g["x"], g["y"], g["wx"], g["wy"], angles="xy", scale_units="xy",
+                      scale=wmax / 0.25, width=0.002)
+            _indenter(ax, s)
+            ax.set_ylim(0, s["thickness"] + 0.3)
+            ax.set_aspect("equal")
+            fls = res[(c, m)]["summary"]["end"]["fls"]
+            ax.set_title(f"{c} {m}, t = {s['time']:g} s, W_p/W = {100 * fls:.1f} %", fontsize=9)
+    for ax in axes[-1]:
+        ax.set_xlabel("x (mm, current)")
+    fig.suptitle(f"Darcy flux near the indenter (longest arrow {wmax:.3g} mm/s = 0.25 mm)",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig_seepage(res, conds, path: Path):
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
+    any_ = False
+    for ax, m in zip(axes, MODES):
+        for i, c in enumerate(conds):
+            r = res.get((c, m))
+            if r is None or not r.get("snapshots"):
+                continue
+            s = r["snapshots"][-1]["surface"]
+            ax.plot(s["x"], s["seepage"], color=f"C{i}", label=c)
+            any_ = True
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set(xlabel="x (mm, current)", title=f"surface seepage at the end, {m}")
+    axes[0].set_ylabel("outflow c_s p (mm/s; < 0 drawn in)")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path if any_ else None
+
+
+def fig_time(res, conds, path: Path):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for i, c in enumerate(conds):
+        for m, ls in zip(MODES, ("--", "-")):
+            r = res.get((c, m))
+            if r is not None:
+                ax.plot(r["table"]["time"], r["table"]["fluid_load_support"], ls, color=f"C{i}",
+                        lw=1, label=f"{c} {m}")
+    ax.set(xlabel="time (s)", ylabel="fluid load support W_p/W", ylim=(0, 1))
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+# ----------------------------------------------------------------------------- tables
+
+def _f(v, fmt="{:.4f}"):
+    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
+
+
+def print_tables(res, conds, t_end, out=print):
+    out(f"\n### Fluid load support W_p/W [-] and effective friction mu_eff [-] "
+        f"(mu_eq = {MU_EQ}, phi = {PHI})\n")
+    out(f"| cond | effects | W_p/W 1 s | mu_eff 1 s | W_p/W 1 s (sliding run) | "
+        f"W_p/W {t_end:g} s stat | mu_eff stat | W_p/W {t_end:g} s slide | mu_eff slide | "
+        f"mean last cycle slide | depth stat [mm] | depth slide [mm] |")
+    out("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for c in conds:
+        st, sl = res.get((c, "stationary")), res.get((c, "sliding"))
+        g = lambda r, w, k: None if r is None else r["summary"][w][k]  # noqa: E731
+        out(f"| {c} | {'+'.join(paper.CONDITIONS[c]) or 'none'} | {_f(g(st, 'ramp_end', 'fls'))} | "
+            f"{_f(g(st, 'ramp_end', 'mu_eff'))} | {_f(g(sl, 'ramp_end', 'fls'))} | "
+            f"{_f(g(st, 'end', 'fls'))} | {_f(g(st, 'end', 'mu_eff'))} | "
+            f"{_f(g(sl, 'end', 'fls'))} | {_f(g(sl, 'end', 'mu_eff'))} | "
+            f"{_f(None if sl is None else sl['summary']['fls_mean_last_cycle'])} | "
+            f"{_f(g(st, 'end', 'depth'))} | {_f(g(sl, 'end', 'depth'))} |")
+    out("\n### Runs\n")
+    out("| run | dofs | steps | Newton its | wall [s] | resumed |")
+    out("|---|---|---|---|---|---|")
+    for (c, m), r in sorted(res.items()):
+        out(f"| {c} {m} | {r['ndof']} | {r['steps']} | {r['newton_iterations']} | "
+            f"{r['wall_time_s']:.0f} | {r['resumed']} |")
+
+
+def print_claims(cl, out=print):
+    out("\n### The paper's claims in ngcart\n")
+    out("| claim | statement | holds | numbers (W_p/W [-]) |")
+    out("|---|---|---|---|")
+    for c in cl:
+        nums = ", ".join(f"{k} {_f(v)}" for k, v in c["numbers"].items())
+        holds = "not run" if c["holds"] is None else ("yes" if c["holds"] else "NO")
+        out(f"| ({c['claim']}) | {c['text']} | {holds} | {nums} |")
+
+
+# ----------------------------------------------------------------------------- main
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--conditions", default="ABCDE", help="subset of ABCDE (default all)")
+    ap.add_argument("--modes", default="stationary,sliding",
+                    help="comma list of stationary, sliding (default both)")
+    ap.add_argument("--cycles", type=int, default=None,
+                    help=f"sliding cycles of 4 s (default {DEFAULTS['cycles']}; t_end = 1 + 4 cycles)")
+    ap.add_argument("--t-end", type=float, default=None, dest="t_end",
+                    help="end of the runs, s (default 1 + 4 cycles; quick 3)")
+    ap.add_argument("--hf", type=float, default=None,
+                    help=f"element size under the indenter, mm (default {DEFAULTS['hf']})")
+    ap.add_argument("--order", type=int, default=None, help="Taylor-Hood k (default 1)")
+    ap.add_argument("--rtol", type=float, default=None, help="time-step tolerance (default 1e-3)")
+    ap.add_argument("--dt0", type=float, default=None,
+                    help=f"first time step, s (default {DT0:g}; 0: the stepper's default)")
+    ap.add_argument("--out", type=Path, default=ROOT / "studies" / "output" / "sliding_load_support")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue killed runs from their checkpoints in OUT/checkpoints")
+    ap.add_argument("--quick", action="store_true", help="coarse mesh, loose tolerance, 1 cycle")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    args = ap.parse_args(argv)
+    base = QUICK if args.quick else DEFAULTS
+    settings = {k: (getattr(args, k) if getattr(args, k) is not None else base[k])
+                for k in ("hf", "order", "rtol", "cycles", "dt0")}
+    settings["hf"], settings["rtol"] = float(settings["hf"]), float(settings["rtol"])
+    settings["dt0"] = float(settings["dt0"]) or None
+    t_end = args.t_end if args.t_end is not None else base.get("t_end")
+    if t_end is not None:
+        if not t_end > paper.SLIDING_RAMP:
+            ap.error("--t-end must be after the 1 s ramp")
+        settings["t_end"] = float(t_end)
+    conds = [c for c in args.conditions.upper() if c in paper.CONDITIONS]
+    if not conds or len(conds) != len(args.conditions.replace(",", "")):
+        ap.error(f"--conditions {args.conditions!r}: use letters of ABCDE")
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    if not modes or any(m not in MODES for m in modes):
+        ap.error(f"--modes {args.modes!r}: use stationary and/or sliding")
+    if settings["cycles"] < 1:
+        ap.error("--cycles must be >= 1")
+    return args, settings, conds, modes
+
+
+def main(argv=None) -> int:
+    args, settings, conds, modes = parse_args(argv)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    t_end = settings.get("t_end") or paper.SLIDING_RAMP + CYCLE * settings["cycles"]
+    print(f"settings: {settings} (t_end = {t_end:g} s), conditions {''.join(conds)}, "
+          f"modes {', '.join(modes)}, out {out}")
+    res = {}
+    for c in conds:
+        for m in modes:
+            res[(c, m)] = run_case(c, m, settings, out, resume=args.resume,
+                                   progress=not args.no_progress)
+    print_tables(res, conds, t_end)
+    cl = claims(res)
+    print_claims(cl)
+    files = [fig_bars(res, conds, out / "fls_bars.png", t_end),
+             fig_flow(res, conds, out / "flow_fields.png"),
+             fig_seepage(res, conds, out / "surface_seepage.png"),
+             fig_time(res, conds, out / "fls_time.png")]
+    rows = []
+    for (c, m), r in sorted(res.items()):
+        s = r["summary"]
+        rows.append({"condition": c, "mode": m, "effects": r["effects"],
+                     "fls_ramp_end": s["ramp_end"]["fls"], "mu_eff_ramp_end": s["ramp_end"]["mu_eff"],
+                     "W_ramp_end": s["ramp_end"]["W"], "W_p_ramp_end": s["ramp_end"]["W_p"],
+                     "t_end": s["end"]["time"], "fls_end": s["end"]["fls"],
+                     "mu_eff_end": s["end"]["mu_eff"], "W_end": s["end"]["W"],
+                     "W_p_end": s["end"]["W_p"], "depth_end": s["end"]["depth"],
+                     "fls_mean_last_cycle": s["fls_mean_last_cycle"], "ndof": r["ndof"],
+                     "steps": r["steps"], "wall_time_s": r["wall_time_s"]})
+    units = {"fls_ramp_end": "-", "mu_eff_ramp_end": "-", "W_ramp_end": "N/mm",
+             "W_p_ramp_end": "N/mm", "t_end": "s", "fls_end": "-", "mu_eff_end": "-",
+             "W_end": "N/mm", "W_p_end": "N/mm", "depth_end": "mm", "fls_mean_last_cycle": "-",
+             "ndof": "-", "steps": "-", "wall_time_s": "s"}
+    summary = {"study": "sliding_load_support", "quick": args.quick, "settings": settings,
+               "settings_units": {"hf": "mm", "order": "-", "rtol": "-", "cycles": "-", "dt0": "s"},
+               "t_end": t_end, "effective_friction": {"mu_eq": MU_EQ, "phi": PHI},
+               "parameters": {c: paper.condition_spec(c).parameters for c in conds},
+               "parameter_units": _param_units(conds), "units": units, "rows": rows,
+               "claims": cl}
+    files.append(write_json(out / "summary.json", summary))
+    cols = list(units)
+    lines = ["condition,mode," + ",".join(f"{k} [{units[k]}]" for k in cols)]
+    lines += [f"{r['condition']},{r['mode']}," + ",".join(repr(r[k]) for k in cols) for r in rows]
+    files.append(write_atomic(out / "summary.csv", "\n".join(lines) + "\n"))
+    for f in files:
+        if f is not None:
+            print(f"wrote {f}")
+    return 0
+
+
+def _param_units(conds):
+    from ngcart.modelfile import registry_catalog
+    units = {}
+    for c in conds:
+        for n, p in registry_catalog(paper.CONDITIONS[c]).items():
+            units[n] = p.unit
+    return units
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -84,3 +84,28 @@ def test_persistent_failure_raises_a_clear_solver_error(unconfined, monkeypatch)
                         newton_mod.NewtonReport(converged=False, reason="injected failure"))
     with pytest.raises(SolverError, match="did not converge at t = 0 s.*injected failure"):
         integrate(prob, case.experiment.runs[0].history, control="displacement")
+
+
+def test_failing_factorisation_is_a_step_failure(unconfined, monkeypatch):
+    """A sparse solver that raises (singular matrix) counts as a Newton failure: the step is
+    cut back and the run completes; persistently, it is a SolverError naming the solver."""
+    from netgen.libngpy._meshing import NgException
+    case, prob = unconfined
+    real = newton_mod.Newton.solve
+    calls = {"failed": 0}
+
+    def singular(self, free, *, scales, key=None):
+        if prob.dt.Get() > 0.05 and calls["failed"] < 2:
+            calls["failed"] += 1
+            raise NgException("UmfpackInverse: Numeric factorization failed.")
+        return real(self, free, scales=scales, key=key)
+
+    monkeypatch.setattr(newton_mod.Newton, "solve", singular)
+    tr = integrate(prob, case.experiment.runs[0].history, control="displacement", rtol=1e-3)
+    assert calls["failed"] == 2 and tr.stats["cutbacks"] == 2 and tr.time[-1] == pytest.approx(8.0)
+
+    def always(self, free, *, scales, key=None):
+        raise NgException("UmfpackInverse: Numeric factorization failed.")
+    monkeypatch.setattr(newton_mod.Newton, "solve", always)
+    with pytest.raises(SolverError, match="linear solver failed: UmfpackInverse"):
+        integrate(prob, case.experiment.runs[0].history, control="displacement")

@@ -24,7 +24,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SolverError
-from .newton import Newton
+from .newton import Newton, NewtonReport
+
+try:                                            # what NGSolve's sparse solvers raise
+    from netgen.libngpy._meshing import NgException
+    LINEAR_SOLVER_ERRORS = (NgException, RuntimeError)
+except ImportError:                             # pragma: no cover (other netgen builds)
+    LINEAR_SOLVER_ERRORS = (RuntimeError,)
 
 KAPPA = {1: 0.5, 2: 0.25}
 #: first step after t = 0 or after a breakpoint, as a fraction of the shorter of the segment that
@@ -161,7 +167,10 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             else:
                 problem.set_delta(load)
             key = (round(theta, 14), round(h, 14), force_control, tuple(problem.model.values.values()))
-            rep = newton.solve(free, scales=scales["blocks"], key=key)
+            try:
+                rep = newton.solve(free, scales=scales["blocks"], key=key)
+            except LINEAR_SOLVER_ERRORS as e:   # e.g. a singular matrix in the factorisation
+                rep = NewtonReport(converged=False, reason=f"the linear solver failed: {e}")
             if rep.converged:
                 break
             cutbacks_total += 1

@@ -85,6 +85,16 @@ def write_json(path, obj) -> Path:
     return write_atomic(path, json.dumps(to_jsonable(obj), indent=2, allow_nan=False) + "\n")
 
 
+def read_cached(path, settings: dict):
+    """The JSON result stored at ``path`` if it was computed with exactly ``settings`` (its
+    "settings" entry), else None: studies use it to skip runs that finished before."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    data = json.loads(path.read_text())
+    return data if data.get("settings") == settings else None
+
+
 def prediction_header(force_unit: str) -> list[str]:
     if force_unit not in FORCE_UNITS:
         raise ValueError(f"force_unit must be one of {FORCE_UNITS}, got {force_unit!r}")

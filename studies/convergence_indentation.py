@@ -30,7 +30,6 @@ meshes -- over 1 s of sliding at hf 0.4/0.3/0.2), order sweep 1, 2; the tests ru
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -44,7 +43,7 @@ for p in (ROOT, ROOT / "studies"):
         sys.path.insert(0, str(p))
 
 from ngcart import paper  # noqa: E402
-from ngcart.results import write_json  # noqa: E402
+from ngcart.results import read_cached, write_json  # noqa: E402
 
 import sliding_load_support as sls  # noqa: E402
 
@@ -71,11 +70,10 @@ def run_stationary(settings: dict, out: Path, *, progress=False, log=print) -> d
     key = (f"stationary_{settings['condition']}_hf{settings['hf']:g}_k{settings['order']}"
            f"_rtol{settings['rtol']:g}_T{settings['hold_to']:g}")
     cache = out / "runs" / f"{key}.json"
-    if cache.is_file():
-        data = json.loads(cache.read_text())
-        if data.get("settings") == settings:
-            log(f"  {key}: cached")
-            return data
+    data = read_cached(cache, settings)
+    if data is not None:
+        log(f"  {key}: cached")
+        return data
     exp = paper.speeds_experiment(ramps=(2.0,), hold_to=settings["hold_to"])
     model, _ = paper.condition(settings["condition"])
     t0 = time.perf_counter()

@@ -21,7 +21,6 @@ run from its checkpoint).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -34,7 +33,7 @@ for _p in (ROOT, ROOT / "studies"):
         sys.path.insert(0, str(_p))
 
 from ngcart import paper  # noqa: E402
-from ngcart.results import write_atomic, write_json  # noqa: E402
+from ngcart.results import read_cached, write_atomic, write_json  # noqa: E402
 
 import sliding_load_support as sls  # noqa: E402  (its first step DT0)
 
@@ -65,12 +64,11 @@ def run_all(settings: dict, out: Path, *, resume=False, progress=True, log=print
     for run in exp.runs:
         key = _key(run.name, settings)
         cache = out / "runs" / f"{key}.json"
-        if cache.is_file():
-            data = json.loads(cache.read_text())
-            if data.get("settings") == settings:
-                log(f"  {run.name}: cached ({cache.name})")
-                results.append(data)
-                continue
+        data = read_cached(cache, settings)
+        if data is not None:
+            log(f"  {run.name}: cached ({cache.name})")
+            results.append(data)
+            continue
         t0 = time.perf_counter()
         if prob is None:
             prob = build_problem(exp.specimen, exp.test, model,

@@ -38,7 +38,6 @@ tests run it.  ``--t-end`` ends the runs earlier than 1 + 4 cycles s.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -53,7 +52,7 @@ if str(ROOT) not in sys.path:
 from ngcart import paper  # noqa: E402
 from ngcart.outputs import (MU_EQ, PHI, FieldEvaluator, IndentationRecorder,  # noqa: E402
                             effective_friction, surface_seepage, write_table_csv)
-from ngcart.results import write_atomic, write_json  # noqa: E402
+from ngcart.results import read_cached, write_atomic, write_json  # noqa: E402
 
 MODES = ("stationary", "sliding")
 DEFAULTS = dict(hf=0.1, order=1, rtol=1e-3, cycles=paper.SLIDING_CYCLES, dt0=1e-4)
@@ -158,11 +157,10 @@ def run_case(cond: str, mode: str, settings: dict, out: Path, *, resume=False, p
     from ngcart.setups import MeshOptions, build_problem
     key = case_key(cond, mode, settings)
     cache = out / "runs" / f"{key}.json"
-    if cache.is_file():
-        data = json.loads(cache.read_text())
-        if data.get("settings") == settings:
-            log(f"  {key}: cached ({cache.name})")
-            return data
+    data = read_cached(cache, settings)
+    if data is not None:
+        log(f"  {key}: cached ({cache.name})")
+        return data
     moving = mode == "sliding"
     exp = paper.sliding_experiment(moving, cycles=settings["cycles"], t_end=settings.get("t_end"))
     run = exp.runs[0]

@@ -86,11 +86,17 @@ EXTRA_CASES = {c.name: c for c in (
 )}
 
 
-def indentation_experiment(ramps=(2.0, 5.0, 10.0), *, depth: float = 0.15, hold: float = 60.0) -> Experiment:
+def indentation_experiment(ramps=(2.0, 5.0, 10.0), *, depth: float = 0.15, hold: float = 60.0,
+                           unload: bool = False) -> Experiment:
     """The paper's indentation: a 1.5 mm x 10 mm plane-strain strip, a 5 mm radius cylinder pressed
-    to 10 % of the thickness at 5, 2 and 1 %/s (ramps of 2, 5, 10 s), then held."""
-    runs = tuple(Run(f"indent {r:g} s", from_program(
-        [{"ramp": f"{depth} mm", "over": f"{r} s"}, {"hold": f"{hold} s"}], "displacement")) for r in ramps)
+    to 10 % of the thickness at 5, 2 and 1 %/s (ramps of 2, 5, 10 s), then held; ``unload``:
+    then withdrawn to half the depth at the same speed and held again."""
+    def program(r):
+        down = [{"ramp": f"{depth} mm", "over": f"{r} s"}, {"hold": f"{hold} s"}]
+        up = [{"ramp": f"{depth / 2} mm", "over": f"{r / 2} s"}, {"hold": f"{hold} s"}]
+        return down + (up if unload else [])
+    runs = tuple(Run(f"indent {r:g} s" + (" and withdraw" if unload else ""),
+                     from_program(program(r), "displacement")) for r in ramps)
     return Experiment("indentation (hidden-effect case)",
                       Specimen("plane-strain", 1.5, 10.0, {"indenter_radius": 5.0}),
                       Test("indentation", "displacement"), runs)
@@ -101,13 +107,19 @@ def indentation_available() -> bool:
     return "indentation" in getattr(setups, "KINDS", ())
 
 
+#: indentation at three speeds (the paper's fitting test), holds of 30 s, coarse mesh (h 0.25 mm
+#: under the indenter; data and fits share it).  Small strain keeps the volumetric compaction of
+#: a 10 % indentation to a few per cent, so the compaction effect needs M = 10 to show above the
+#: noise (with M = 3 the base model already fits to rms/noise 0.92); the fibrils have the
+#: paper's spring stiffness.
+INDENTATION = indentation_experiment(hold=30.0)
 INDENTATION_CASES = {c.name: c for c in (
-    HiddenCase("fibrils (indentation, 3 speeds)", indentation_experiment(), ("fibrils",),
-               dict(E=0.5, k0=0.02, K=1.0), dict(E=0.4, k0=0.03), noise=0.002,
-               options=MeshOptions(order=1)),
-    HiddenCase("strain_permeability (indentation, 3 speeds)", indentation_experiment(),
-               ("strain_permeability",), dict(E=0.5, k0=0.02, M=3.0), dict(E=0.4, k0=0.03), noise=0.002,
-               options=MeshOptions(order=1)),
+    HiddenCase("fibrils (indentation, 3 speeds)", INDENTATION, ("fibrils",),
+               dict(E=0.5, k0=0.02, K=3.5), dict(E=0.4, k0=0.03), noise=0.002,
+               options=MeshOptions(order=1, maxh=0.25)),
+    HiddenCase("strain_permeability (indentation, 3 speeds)", INDENTATION,
+               ("strain_permeability",), dict(E=0.5, k0=0.02, M=10.0), dict(E=0.4, k0=0.03),
+               noise=0.002, options=MeshOptions(order=1, maxh=0.25)),
 )}
 if indentation_available():
     CASES.update(INDENTATION_CASES)

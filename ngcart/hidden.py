@@ -111,10 +111,13 @@ def indentation_available() -> bool:
 #: under the indenter; data and fits share it).  Small strain keeps the volumetric compaction of
 #: a 10 % indentation to a few per cent, so the compaction effect needs M = 10 to show above the
 #: noise (with M = 3 the base model already fits to rms/noise 0.92); the fibrils have the
-#: paper's spring stiffness.
+#: paper's spring stiffness.  Ramp-hold alone does not single the fibrils out (measured: the
+#: first diagnosis ranks viscoelastic first, as in unconfined loading without unloading), so the
+#: fibril case also withdraws the indenter to half depth, where the tension-only fibrils go slack.
 INDENTATION = indentation_experiment(hold=30.0)
+INDENTATION_WITHDRAW = indentation_experiment(hold=30.0, unload=True)
 INDENTATION_CASES = {c.name: c for c in (
-    HiddenCase("fibrils (indentation, 3 speeds)", INDENTATION, ("fibrils",),
+    HiddenCase("fibrils (indentation, 3 speeds)", INDENTATION_WITHDRAW, ("fibrils",),
                dict(E=0.5, k0=0.02, K=3.5), dict(E=0.4, k0=0.03), noise=0.002,
                options=MeshOptions(order=1, maxh=0.25)),
     HiddenCase("strain_permeability (indentation, 3 speeds)", INDENTATION,

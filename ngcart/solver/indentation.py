@@ -730,18 +730,6 @@ class ActiveSetNewton(Newton):
         pass
 
     # -- iteration --------------------------------------------------------------------------
-    def _corr(self, scales) -> float:
-        """Scaled max-norm of the correction in ``self.du``."""
-        dun = self.du.FV().NumPy()
-        return max(np.max(np.abs(dun[blk]), initial=0.0) / scales[name]
-                   for name, blk in self.problem.blocks.items())
-
-    def _solve_du(self, inv):
-        t0 = time.perf_counter()
-        self.du.data = inv * self.res
-        self.timers.solve += time.perf_counter() - t0
-        return self.du.FV().NumPy()
-
     def _inner(self, free, scales) -> NewtonReport:
         """Chord iterations with the natural monotonicity test (Deuflhard): after the update
         x <- x - alpha du the next correction du' = J^-1 r(x) with the same factorised J is

@@ -136,6 +136,19 @@ class Newton:
         r[~free_np] = 0.0
         return float(np.linalg.norm(r))
 
+    def _corr(self, scales) -> float:
+        """Scaled max-norm of the correction in ``self.du`` (block by block: u, p, ...)."""
+        dun = self.du.FV().NumPy()
+        return max(np.max(np.abs(dun[blk]), initial=0.0) / scales[name]
+                   for name, blk in self.problem.blocks.items())
+
+    def _solve_du(self, inv):
+        """du = J^-1 r with the factorised tangent ``inv``; returns du as a numpy view."""
+        t0 = time.perf_counter()
+        self.du.data = inv * self.res
+        self.timers.solve += time.perf_counter() - t0
+        return self.du.FV().NumPy()
+
     # -- iteration --------------------------------------------------------------------------
     def solve(self, free, *, scales: dict, key=None) -> NewtonReport:
         prob = self.problem
@@ -152,15 +165,11 @@ class Newton:
             inv, new = self.jacobian(free, key)
             self.last_inverse = inv         # the tangent-linear sensitivities reuse it
             rep.factorisations += int(new)
-            t0 = time.perf_counter()
-            self.du.data = inv * self.res
-            self.timers.solve += time.perf_counter() - t0
-            dun = self.du.FV().NumPy()
+            dun = self._solve_du(inv)
             if not np.all(np.isfinite(dun)):
                 rep.reason = "singular or ill-conditioned tangent (correction not finite)"
                 return rep
-            corr = max(np.max(np.abs(dun[blk]), initial=0.0) / scales[name]
-                       for name, blk in prob.blocks.items())
+            corr = self._corr(scales)
             rep.corrections.append(corr)
             # backtracking line search on the residual norm (accept once it decreases, or when
             # the correction is already at round-off level where the norm cannot decrease)

@@ -182,3 +182,33 @@ def test_resume_gives_the_same_result(strip_mesh, tmp_path):
     np.testing.assert_allclose(rec3.table()["fluid_load_support"], rec.table()["fluid_load_support"],
                                rtol=1e-10, atol=1e-14)
     assert not checkpoint_path(tmp_path / "b", run).exists()      # removed after completion
+
+
+def test_sliding_steps_follow_the_path_not_the_advected_pressure(strip_mesh):
+    """While the indenter slides, the step error is estimated on the depth only (the pressure
+    field moves with the indenter; its fixed-frame extrapolation error is advection, which the
+    path step limit controls).  Against the estimate with the pressure field: no more steps,
+    every sliding step within slide_cfl h_c / v, and the fluid load support at the end the same
+    to 1 % (a loose bound for two adaptive runs at rtol 1e-3; measured: 66 vs 104 steps,
+    W_p/W equal to 3e-5)."""
+    from ngcart.slide import SlidePath
+    from ngcart.solver.stepper import P_WEIGHT
+    path = SlidePath(np.array([0.0, 0.5, 0.75]), np.array([0.0, 0.0, 1.0]))     # 4 mm/s
+    hist = LoadHistory(np.array([0.0, 0.5, 0.75]), np.array([0.0, 0.5, 0.5]))
+    runs = {}
+    for name in ("depth only", "with pressure"):
+        prob = IndentationProblem(strip_mesh, Biphasic("small"), radius=R, thickness=1.5, order=1,
+                                  path=path)
+        if name == "with pressure":
+            prob.time_error_weights = lambda t: (1.0, P_WEIGHT)
+        else:
+            assert prob.time_error_weights(0.6) == (1.0, 0.0)
+            assert prob.time_error_weights(0.4) == (1.0, P_WEIGHT)
+        tr = integrate(prob, hist, control="force", rtol=1e-3, dt0=1e-4)
+        runs[name] = (tr, prob.slide_cfl * prob.h_contact / 4.0)
+    (a, cfl), (b, _) = runs["depth only"], runs["with pressure"]
+    sliding = a.time[1:] > 0.5 + 1e-9
+    assert np.max(np.diff(a.time)[sliding]) <= cfl * (1 + 1e-9)
+    assert a.stats["steps"] <= b.stats["steps"]
+    fls_a, fls_b = a.fluid_force[-1] / a.force[-1], b.fluid_force[-1] / b.force[-1]
+    assert abs(fls_a / fls_b - 1) < 0.01, (fls_a, fls_b)

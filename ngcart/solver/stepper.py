@@ -14,7 +14,9 @@ restarts at 1.  Newton failures cut the step back by 4, at most ``max_cutbacks``
 A loading device ("problem") provides: gf, V, model, thickness, ndof, blocks (name -> slice of
 the dof vector, names u p l d), theta/c1/c2/dt Parameters, load Parameter, set_delta(),
 free_dofs(force_control), prepare(t), accept(), reset(), delta, force, fluid_force,
-loaded_area, force_factor.  See :class:`ngcart.solver.problem.BiphasicProblem`.
+loaded_area, force_factor; optionally max_step(t) (its own step limit) and
+time_error_weights(t) -> (w_obs, w_p) (weights of the two terms of est; default 1, P_WEIGHT).
+See :class:`ngcart.solver.problem.BiphasicProblem`.
 """
 from __future__ import annotations
 
@@ -132,6 +134,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
                 "seg_ts": list(seg_ts), "seg_obs": list(seg_obs),
                 "seg_xs": [v.copy() for v in seg_xs], "device": problem.state_dict()}
     max_step = getattr(problem, "max_step", None)
+    weights = getattr(problem, "time_error_weights", None)
     wall0 = time.perf_counter()
     while t < t_end * (1 - 1e-12):
         nb = next(b for b in bps if b > t * (1 + 1e-12) + 1e-15)
@@ -187,7 +190,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             o_sc = max(obs_scale, max(abs(o) for o in seg_obs + [obs]))
             p_now = np.max(np.abs(x[pblk]), initial=0.0)
             p_sc = max(p_scale, p_now)
-            est = KAPPA[q] * max(abs(obs - pred_obs) / (rtol * o_sc), P_WEIGHT *
+            w_obs, w_p = weights(tn) if weights is not None else (1.0, P_WEIGHT)
+            est = KAPPA[q] * max(w_obs * abs(obs - pred_obs) / (rtol * o_sc), w_p *
                                  np.max(np.abs(x[pblk] - xpred[pblk]), initial=0.0) / (rtol * p_sc))
         if est > 1.0 and grid is None:
             rejected += 1

@@ -50,6 +50,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from ngcart import paper  # noqa: E402
+from ngcart.errors import SolverError  # noqa: E402
 from ngcart.outputs import (MU_EQ, PHI, FieldEvaluator, IndentationRecorder,  # noqa: E402
                             effective_friction, surface_seepage, write_table_csv)
 from ngcart.results import read_cached, write_atomic, write_json  # noqa: E402
@@ -443,14 +444,20 @@ def main(argv=None) -> int:
     t_end = settings.get("t_end") or paper.SLIDING_RAMP + CYCLE * settings["cycles"]
     print(f"settings: {settings} (t_end = {t_end:g} s), conditions {''.join(conds)}, "
           f"modes {', '.join(modes)}, out {out}")
-    res = {}
+    res, failures = {}, {}
     for c in conds:
         for m in modes:
-            res[(c, m)] = run_case(c, m, settings, out, resume=args.resume,
-                                   progress=not args.no_progress)
+            try:
+                res[(c, m)] = run_case(c, m, settings, out, resume=args.resume,
+                                       progress=not args.no_progress)
+            except SolverError as e:        # report it, run the others; claims needing it: n/a
+                failures[f"{c} {m}"] = str(e)
+                print(f"  {c} {m}: FAILED: {e}")
     print_tables(res, conds, t_end)
     cl = claims(res)
     print_claims(cl)
+    for run, why in failures.items():
+        print(f"failed run (its claims read 'not run'): {run}: {why}")
     files = [fig_bars(res, conds, out / "fls_bars.png", t_end),
              fig_flow(res, conds, out / "flow_fields.png"),
              fig_seepage(res, conds, out / "surface_seepage.png"),
@@ -475,7 +482,7 @@ def main(argv=None) -> int:
                "t_end": t_end, "effective_friction": {"mu_eq": MU_EQ, "phi": PHI},
                "parameters": {c: paper.condition_spec(c).parameters for c in conds},
                "parameter_units": _param_units(conds), "units": units, "rows": rows,
-               "claims": cl}
+               "claims": cl, "failed_runs": failures}
     files.append(write_json(out / "summary.json", summary))
     cols = list(units)
     lines = ["condition,mode," + ",".join(f"{k} [{units[k]}]" for k in cols)]
@@ -484,7 +491,7 @@ def main(argv=None) -> int:
     for f in files:
         if f is not None:
             print(f"wrote {f}")
-    return 0
+    return 1 if failures else 0
 
 
 def _param_units(conds):

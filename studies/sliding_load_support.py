@@ -195,8 +195,9 @@ def run_case(cond: str, mode: str, settings: dict, out: Path, *, resume=False, p
 
 # ----------------------------------------------------------------------------- claims
 
-def claims(res: dict) -> list[dict]:
-    """The paper's four claims, each with its numbers and True/False (None: runs missing)."""
+def claims(res: dict, t_end: float = 93.0) -> list[dict]:
+    """The paper's four claims, each with its numbers and True/False (None: runs missing); read
+    at the end of the runs, t_end (the paper's "92 s" is t = 93 s)."""
     def fls(cond, mode, when):
         r = res.get((cond, mode))
         return None if r is None else r["summary"][when]["fls"]
@@ -211,7 +212,7 @@ def claims(res: dict) -> list[dict]:
         None if None in a.values() else bool(a["B"] > a["A"] and a["D"] > a["B"]),
         {f"{c} 1 s": v for c, v in a.items()})
     b = {c: fls(c, "stationary", "end") for c in "ABCDE"}
-    add("b", "at 92 s stationary, C and E above A, B, D (compaction sustains FLS)",
+    add("b", f"at {t_end:g} s stationary, C and E above A, B, D (compaction sustains FLS)",
         None if None in b.values() else bool(min(b["C"], b["E"]) > max(b["A"], b["B"], b["D"])),
         {f"{c} stat": v for c, v in b.items()})
     s = {c: fls(c, "sliding", "end") for c in "ABCDE"}
@@ -220,11 +221,12 @@ def claims(res: dict) -> list[dict]:
     if None not in gain.values():
         ok = bool(all(gain[c] > 0 for c in "ABDE") and gain["C"] <= 0
                   and gain["D"] == max(gain.values()))
-    add("c", "sliding raises FLS vs stationary for all but C, drastically for D (D gains most)",
+    add("c", f"at {t_end:g} s sliding raises FLS vs stationary for all but C, drastically for D "
+        "(D gains most)",
         ok, {f"{c} slide-stat": v for c, v in gain.items()})
     hs = None if None in b.values() else bool(b["E"] == max(b.values()))
     hm = None if None in s.values() else bool(s["E"] == max(s.values()))
-    add("d", "E is highest both stationary and sliding",
+    add("d", f"at {t_end:g} s E is highest both stationary and sliding",
         None if hs is None or hm is None else bool(hs and hm),
         {"E stat": b["E"], "max other stat": _max_other(b), "E slide": s["E"],
          "max other slide": _max_other(s)})
@@ -454,7 +456,7 @@ def main(argv=None) -> int:
                 failures[f"{c} {m}"] = str(e)
                 print(f"  {c} {m}: FAILED: {e}")
     print_tables(res, conds, t_end)
-    cl = claims(res)
+    cl = claims(res, t_end)
     print_claims(cl)
     for run, why in failures.items():
         print(f"failed run (its claims read 'not run'): {run}: {why}")

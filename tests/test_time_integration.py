@@ -109,3 +109,24 @@ def test_failing_factorisation_is_a_step_failure(unconfined, monkeypatch):
     monkeypatch.setattr(newton_mod.Newton, "solve", always)
     with pytest.raises(SolverError, match="linear solver failed: UmfpackInverse"):
         integrate(prob, case.experiment.runs[0].history, control="displacement")
+
+
+def test_a_failure_names_pore_closure(unconfined, monkeypatch):
+    """When the last accepted state is compacted below any solid volume fraction (J < 0.2), the
+    SolverError says so, where, and what to change; an uncompacted state adds nothing."""
+    from ngcart.solver.diagnostics import compaction, failure_hint
+    case, prob = unconfined
+    prob.reset()
+    assert failure_hint(prob) == ""
+    import ngsolve as ngs
+    u = prob.gf.components[0]
+    u.Set(ngs.CF((0, -0.9 * ngs.y * (1 - 0.5 * ngs.x))))   # J = 1 - 0.9 (1 - r/2), least at r = 0
+    J, (r, z) = compaction(prob.mesh, u, True, True)
+    assert J == pytest.approx(0.1, abs=0.1) and r < 0.5
+    assert "J = det F = 0.1" in failure_hint(prob)
+    prob.reset()
+    monkeypatch.setattr(newton_mod.Newton, "solve", lambda self, free, *, scales, key=None:
+                        newton_mod.NewtonReport(converged=False, reason="injected failure"))
+    monkeypatch.setattr(type(prob), "failure_hint", lambda self: "; HINT")
+    with pytest.raises(SolverError, match=r"injected failure\); HINT; check"):
+        integrate(prob, case.experiment.runs[0].history, control="displacement")

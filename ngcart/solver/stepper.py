@@ -14,8 +14,9 @@ restarts at 1.  Newton failures cut the step back by 4, at most ``max_cutbacks``
 A loading device ("problem") provides: gf, V, model, thickness, ndof, blocks (name -> slice of
 the dof vector, names u p l d), theta/c1/c2/dt Parameters, load Parameter, set_delta(),
 free_dofs(force_control), prepare(t), accept(), reset(), delta, force, fluid_force,
-loaded_area, force_factor; optionally max_step(t) (its own step limit) and
-time_error_weights(t) -> (w_obs, w_p) (weights of the two terms of est; default 1, P_WEIGHT).
+loaded_area, force_factor; optionally max_step(t) (its own step limit),
+time_error_weights(t) -> (w_obs, w_p) (weights of the two terms of est; default 1, P_WEIGHT) and
+failure_hint() -> str (appended to the error when a step fails for good).
 See :class:`ngcart.solver.problem.BiphasicProblem`.
 """
 from __future__ import annotations
@@ -179,10 +180,12 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             cutbacks_total += 1
             h /= 4
         else:
+            x[:] = seg_xs[-1]               # the last accepted state (device hints read it)
+            hint = getattr(problem, "failure_hint", None)
             raise SolverError(
                 f"Newton did not converge at t = {t:.6g} s even with step {h:.3g} s "
-                f"({rep.reason}); check the parameters (e.g. very large M or tiny permeability) "
-                f"or refine the mesh", time=t, dt=h)
+                f"({rep.reason}){hint() if hint is not None else ''}; check the parameters "
+                f"(e.g. very large M or tiny permeability) or refine the mesh", time=t, dt=h)
         obs = problem.delta if force_control else problem.force
         est = 0.0
         if npred == q + 1:

@@ -312,7 +312,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     they still find a noticeable step); "exact" recomputes it at every iteration.
     optimize: False evaluates the result (residuals, Jacobian, stderr) at the given values.
     alternatives: further start points (dicts of values updating the start); the best is used.
-    log: callable(str) for progress messages (they are also kept in ``FitResult.log``).
+    log: callable(str) for progress messages (kept in ``FitResult.log``, except the line per
+    evaluation).
     ftol, xtol: scipy's stopping tolerances; ftol = 1e-4 stops when chi^2 falls by less than
     1e-4 of itself per step (far below its statistical spread sqrt(2 n)).
     """
@@ -374,6 +375,9 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
             return np.full(n, np.nan)
         cache["theta"], cache["pred"] = theta.copy(), pred
         cache["r"] = (np.concatenate(pred) - y) / sigma
+        if log:                      # progress only (not kept in FitResult.log)
+            log(f"evaluation {counts['nfev']}: {_fmt(space.values(theta))}, "
+                f"rms/noise = {math.sqrt(np.mean(cache['r'] ** 2)):.3f}")
         return cache["r"].copy()
 
     def jacobian(theta, *_, exact=False):

@@ -155,6 +155,7 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
     t0 = time.perf_counter()
     messages = []
     fit_kw = dict(fit_kw or {})
+    fit_kw.setdefault("log", log)        # the fits report their evaluations to the caller's log
 
     def note(m):
         messages.append(m)

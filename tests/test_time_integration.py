@@ -60,19 +60,26 @@ def test_error_control_tightens_with_rtol(unconfined):
     assert errs[1e-2] < 1e-2 and errs[1e-4] < 1e-4
 
 
-def test_newton_failure_cuts_the_step_back(unconfined, monkeypatch):
-    """A Newton failure at a large step is retried with dt/4 and the run completes."""
-    case, prob = unconfined
+def _fail_large_steps(monkeypatch, prob, times, failure):
+    """Make Newton.solve return (or raise) ``failure()`` at steps > 0.05 s, ``times`` times."""
     real = newton_mod.Newton.solve
     calls = {"failed": 0}
 
     def flaky(self, free, *, scales, key=None):
-        if prob.dt.Get() > 0.05 and calls["failed"] < 3:
+        if prob.dt.Get() > 0.05 and calls["failed"] < times:
             calls["failed"] += 1
-            return newton_mod.NewtonReport(converged=False, reason="injected failure")
+            return failure()
         return real(self, free, scales=scales, key=key)
 
     monkeypatch.setattr(newton_mod.Newton, "solve", flaky)
+    return calls
+
+
+def test_newton_failure_cuts_the_step_back(unconfined, monkeypatch):
+    """A Newton failure at a large step is retried with dt/4 and the run completes."""
+    case, prob = unconfined
+    calls = _fail_large_steps(monkeypatch, prob, 3, lambda: newton_mod.NewtonReport(
+        converged=False, reason="injected failure"))
     tr = integrate(prob, case.experiment.runs[0].history, control="displacement", rtol=1e-3)
     assert calls["failed"] == 3 and tr.stats["cutbacks"] == 3
     assert tr.time[-1] == pytest.approx(8.0)
@@ -91,16 +98,10 @@ def test_failing_factorisation_is_a_step_failure(unconfined, monkeypatch):
     cut back and the run completes; persistently, it is a SolverError naming the solver."""
     from netgen.libngpy._meshing import NgException
     case, prob = unconfined
-    real = newton_mod.Newton.solve
-    calls = {"failed": 0}
 
-    def singular(self, free, *, scales, key=None):
-        if prob.dt.Get() > 0.05 and calls["failed"] < 2:
-            calls["failed"] += 1
-            raise NgException("UmfpackInverse: Numeric factorization failed.")
-        return real(self, free, scales=scales, key=key)
-
-    monkeypatch.setattr(newton_mod.Newton, "solve", singular)
+    def singular():
+        raise NgException("UmfpackInverse: Numeric factorization failed.")
+    calls = _fail_large_steps(monkeypatch, prob, 2, singular)
     tr = integrate(prob, case.experiment.runs[0].history, control="displacement", rtol=1e-3)
     assert calls["failed"] == 2 and tr.stats["cutbacks"] == 2 and tr.time[-1] == pytest.approx(8.0)
 
@@ -127,6 +128,6 @@ def test_a_failure_names_pore_closure(unconfined, monkeypatch):
     prob.reset()
     monkeypatch.setattr(newton_mod.Newton, "solve", lambda self, free, *, scales, key=None:
                         newton_mod.NewtonReport(converged=False, reason="injected failure"))
-    monkeypatch.setattr(type(prob), "failure_hint", lambda self: "; HINT")
+    monkeypatch.setattr(type(prob), "failure_hint", lambda self: "; HINT", raising=False)
     with pytest.raises(SolverError, match=r"injected failure\); HINT; check"):
         integrate(prob, case.experiment.runs[0].history, control="displacement")

@@ -588,11 +588,6 @@ class IndentationProblem:
         return float(self._lobatto_xy[-1, 0])
 
     # -- state ------------------------------------------------------------------------------
-    def failure_hint(self) -> str:
-        """Why the state may defeat Newton (pore closure; :mod:`ngcart.solver.diagnostics`)."""
-        from .diagnostics import failure_hint
-        return failure_hint(self)
-
     def accept(self):
         """After an accepted step: update internal variables, then u_{n-2} <- u_{n-1} <- u_n."""
         for fn in self.fc.accept_callbacks:

@@ -136,11 +136,6 @@ class BiphasicProblem:
     def pressure(self):
         return self.gf.components[1]
 
-    def failure_hint(self) -> str:
-        """Why the state may defeat Newton (pore closure; :mod:`ngcart.solver.diagnostics`)."""
-        from .diagnostics import failure_hint
-        return failure_hint(self)
-
     def accept(self):
         """After an accepted step: update internal variables, then u_{n-2} <- u_{n-1} <- u_n."""
         for fn in self.fc.accept_callbacks:

@@ -16,7 +16,8 @@ the dof vector, names u p l d), theta/c1/c2/dt Parameters, load Parameter, set_d
 free_dofs(force_control), prepare(t), accept(), reset(), delta, force, fluid_force,
 loaded_area, force_factor; optionally max_step(t) (its own step limit),
 time_error_weights(t) -> (w_obs, w_p) (weights of the two terms of est; default 1, P_WEIGHT) and
-failure_hint() -> str (appended to the error when a step fails for good).
+failure_hint() -> str (appended to the error when a step fails for good; default
+:func:`ngcart.solver.diagnostics.failure_hint`, pore closure).
 See :class:`ngcart.solver.problem.BiphasicProblem`.
 """
 from __future__ import annotations
@@ -27,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SolverError
+from .diagnostics import failure_hint
 from .newton import Newton, NewtonReport
 
 try:                                            # what NGSolve's sparse solvers raise
@@ -182,9 +184,10 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         else:
             x[:] = seg_xs[-1]               # the last accepted state (device hints read it)
             hint = getattr(problem, "failure_hint", None)
+            hint = hint() if hint is not None else failure_hint(problem)
             raise SolverError(
                 f"Newton did not converge at t = {t:.6g} s even with step {h:.3g} s "
-                f"({rep.reason}){hint() if hint is not None else ''}; check the parameters "
+                f"({rep.reason}){hint}; check the parameters "
                 f"(e.g. very large M or tiny permeability) or refine the mesh", time=t, dt=h)
         obs = problem.delta if force_control else problem.force
         est = 0.0

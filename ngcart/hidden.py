@@ -45,7 +45,8 @@ class HiddenCase:
     seed: int = 1
     kinematics: str = "small"
     options: MeshOptions = field(default_factory=lambda: MeshOptions(order=1, layers=6))
-    rtol: float = 1e-3                # time tolerance of the fits (the data use 1e-5)
+    rtol: float = 1e-3                # time tolerance of the fits
+    data_rtol: float = 1e-5           # time tolerance of the synthetic data
     hidden: tuple = ()                # the effects the loop must add (default: truth_effects)
 
     @property
@@ -114,12 +115,14 @@ def indentation_available() -> bool:
 #: paper's spring stiffness.  Ramp-hold alone does not single the fibrils out (measured: the
 #: first diagnosis ranks viscoelastic first, as in unconfined loading without unloading), so the
 #: fibril case also withdraws the indenter to half depth, where the tension-only fibrils go slack.
+#: Its data are made at rtol 1e-4 (the fibril runs reject a fifth of their steps; at 1e-5 the
+#: synthesis alone takes most of an hour): the data's time error is still 10x below the fits'.
 INDENTATION = indentation_experiment(hold=30.0)
 INDENTATION_WITHDRAW = indentation_experiment(hold=30.0, unload=True)
 INDENTATION_CASES = {c.name: c for c in (
     HiddenCase("fibrils (indentation, 3 speeds)", INDENTATION_WITHDRAW, ("fibrils",),
                dict(E=0.5, k0=0.02, K=3.5), dict(E=0.4, k0=0.03), noise=0.002,
-               options=MeshOptions(order=1, maxh=0.25)),
+               options=MeshOptions(order=1, maxh=0.25), data_rtol=1e-4),
     HiddenCase("strain_permeability (indentation, 3 speeds)", INDENTATION,
                ("strain_permeability",), dict(E=0.5, k0=0.02, M=10.0), dict(E=0.4, k0=0.03),
                noise=0.002, options=MeshOptions(order=1, maxh=0.25)),
@@ -140,7 +143,7 @@ def synthetic(case: HiddenCase, *, seed: int | None = None, truth_model=None):
     from .synth import synthesize
     model = truth_model or Biphasic(case.kinematics, case.truth_effects, **case.truth)
     return synthesize(case.experiment, model, noise=case.noise, seed=case.seed if seed is None else seed,
-                      options=case.options, rtol=1e-5)
+                      options=case.options, rtol=case.data_rtol)
 
 
 def base_spec(case: HiddenCase):

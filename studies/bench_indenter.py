@@ -73,11 +73,11 @@ def _report(name, prob, tr, wall, cpu, setup, target, extra=""):
     return out, fls
 
 
-def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, L=10.0, target=TARGET_I):
+def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, L=10.0, target=TARGET_I, jit=False):
     t0, c0 = time.perf_counter(), time.process_time()
     mesh = geometries.indentation_strip(L, H, maxh=0.3, fine_maxh=hf, fine_zone=(-2.0, 2.0),
                                         fine_depth=0.5)
-    prob = IndentationProblem(mesh, condition_e(), radius=R, thickness=H, order=order)
+    prob = IndentationProblem(mesh, condition_e(), radius=R, thickness=H, order=order, jit=jit)
     setup = time.perf_counter() - t0
     hist = LoadHistory(np.array([0.0, ramp, tend]), np.array([0.0, 0.1 * H, 0.1 * H]))
     tr = stepper.integrate(prob, hist, control="displacement", rtol=rtol)
@@ -95,13 +95,14 @@ def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, L=10.0, target=TARGET_
 
 
 def run_sliding(hf, order, rtol, cycles, load=0.5, L=25.0, stroke=4.0, speed=4.0,
-                target=TARGET_II, progress=True, tstop=None):
+                target=TARGET_II, progress=True, tstop=None, jit=False):
     t0, c0 = time.perf_counter(), time.process_time()
     zone = stroke + 3.2
     mesh = geometries.indentation_strip(L, H, maxh=0.3, fine_maxh=hf, fine_zone=(-zone, zone),
                                         fine_depth=0.5)
     path = reciprocating(stroke, speed, cycles, start=1.0)
-    prob = IndentationProblem(mesh, condition_e(), radius=R, thickness=H, order=order, path=path)
+    prob = IndentationProblem(mesh, condition_e(), radius=R, thickness=H, order=order, path=path,
+                              jit=jit)
     setup = time.perf_counter() - t0
     T_full = float(path.times[-1])
     T = min(T_full, tstop) if tstop else T_full      # stop early (then extrapolate)
@@ -163,6 +164,9 @@ def main(argv=None):
     ap.add_argument("--tstop", type=float, default=None,
                     help="stop the slide (ii) at this time (s) and extrapolate")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--jit", action="store_true",
+                    help="compile the integrands to machine code (~12 s of compiler time each; "
+                         "set-up time is part of the wall time reported)")
     a = ap.parse_args(argv)
     ngs.SetNumThreads(a.threads)
     hf = a.hf or (0.3 if a.quick else 0.1)
@@ -171,17 +175,17 @@ def main(argv=None):
     cycles = a.cycles or (1 if a.quick else 23)
     OFFICIAL[0] = not a.quick and hf == 0.1 and a.order == 1 and a.rtol == 1e-3
     print(f"bench_indenter: hf {hf} mm, order {a.order}, rtol {a.rtol}, cycles {cycles}, "
-          f"threads {a.threads}" + (" (quick)" if a.quick else ""))
+          f"threads {a.threads}, jit {a.jit}" + (" (quick)" if a.quick else ""))
     print(f"targets: (i) < {TARGET_I:.0f} s wall, (ii) < {TARGET_II:.0f} s wall for 23 cycles "
           f"(hf 0.1 mm, order 1)")
     res = {}
     with ngs.TaskManager() if a.threads > 1 else _null():
         if a.only in (None, "i"):
             res["i"] = run_stationary(hf, a.order, a.rtol,
-                                      tend=2.5 if a.quick else 182.0)
+                                      tend=2.5 if a.quick else 182.0, jit=a.jit)
         if a.only in (None, "ii"):
             res["ii"] = run_sliding(hf, a.order, a.rtol, cycles,
-                                    tstop=a.tstop or (1.05 if a.quick else None))
+                                    tstop=a.tstop or (1.05 if a.quick else None), jit=a.jit)
     print("\nsummary:")
     for k, r in res.items():
         ext = f", extrapolated to the full run ~{r['extrapolated']:.0f} s" if "extrapolated" in r else ""

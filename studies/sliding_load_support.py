@@ -152,8 +152,9 @@ def case_key(cond: str, mode: str, s: dict) -> str:
 
 
 def run_case(cond: str, mode: str, settings: dict, out: Path, *, resume=False, progress=True,
-             log=print, snapshot=True) -> dict:
-    """One run of the device (condition, stationary|sliding); cached in out/runs/<key>.json."""
+             log=print, snapshot=True, jit=False) -> dict:
+    """One run of the device (condition, stationary|sliding); cached in out/runs/<key>.json.
+    ``jit``: integrands compiled to machine code (same results to round-off; not in the key)."""
     from ngcart import longrun
     from ngcart.setups import MeshOptions, build_problem
     key = case_key(cond, mode, settings)
@@ -168,7 +169,8 @@ def run_case(cond: str, mode: str, settings: dict, out: Path, *, resume=False, p
     model, spec = paper.condition(cond)
     t0 = time.perf_counter()
     prob = build_problem(exp.specimen, exp.test, model,
-                         MeshOptions(maxh=settings["hf"], order=settings["order"]), runs=exp.runs)
+                         MeshOptions(maxh=settings["hf"], order=settings["order"]), runs=exp.runs,
+                         jit=jit)
     t_end = run.history.t_end
     rec = SnapshotRecorder(snapshot_times=[t_end] if snapshot else [])
     ckdir = out / "checkpoints" / key
@@ -417,6 +419,9 @@ def parse_args(argv):
                     help="continue killed runs from their checkpoints in OUT/checkpoints")
     ap.add_argument("--quick", action="store_true", help="coarse mesh, loose tolerance, 1 cycle")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    ap.add_argument("--jit", action="store_true",
+                    help="compile the integrands to machine code: ~1 min of compiler time per "
+                         "run, then about 2x faster (use for the 92 s runs)")
     args = ap.parse_args(argv)
     base = QUICK if args.quick else DEFAULTS
     settings = {k: (getattr(args, k) if getattr(args, k) is not None else base[k])
@@ -451,7 +456,7 @@ def main(argv=None) -> int:
         for m in modes:
             try:
                 res[(c, m)] = run_case(c, m, settings, out, resume=args.resume,
-                                       progress=not args.no_progress)
+                                       progress=not args.no_progress, jit=args.jit)
             except SolverError as e:        # report it, run the others; claims needing it: n/a
                 failures[f"{c} {m}"] = str(e)
                 print(f"  {c} {m}: FAILED: {e}")

@@ -11,6 +11,7 @@ incompressible constituents; total Lagrangian pull-back as in FEBio's biphasic s
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 from ngsolve import L2, GridFunction, InnerProduct, Parameter, Variation, dx, y
@@ -71,6 +72,42 @@ class FormContext:
         self.reset_callbacks.append(fn)
 
 
+class IntegrandCompiler:
+    """Compiles each integrand once: ``cf.Compile()`` (NGSolve's flattened evaluation list) or,
+    with ``jit``, to machine code (NGSolve's code generator and the system C++ compiler).
+
+    Machine code halves the residual and tangent assembly (measured: sliding, condition E,
+    2721 dofs, 3 s: 89.6 s -> 45.2 s) but costs ~12 s of compiler time per integrand, so it pays
+    for runs of minutes, not for the test suite.  Only ``heavy`` integrands (the energy, Darcy,
+    effect and contact terms) are compiled to machine code; the same CoefficientFunction asked
+    for twice (the full form and the parts of a split Jacobian) is compiled once.  Without a
+    working compiler it warns and falls back to ``Compile()``.
+    """
+
+    def __init__(self, jit: bool = False):
+        self.jit = bool(jit)
+        self._done: dict = {}           # id(cf) -> (cf, compiled); cf kept alive so ids stay unique
+        self.machine_code = 0           # integrands compiled to machine code
+
+    def __call__(self, cf, *, heavy: bool = True):
+        hit = self._done.get(id(cf))
+        if hit is not None and hit[0] is cf:
+            return hit[1]
+        out = None
+        if self.jit and heavy:
+            try:
+                out = cf.Compile(realcompile=True, wait=True)
+                self.machine_code += 1
+            except Exception as e:      # no C++ compiler or headers: NGSolve raises
+                warnings.warn(f"jit: compiling an integrand to machine code failed ({e}); "
+                              "using NGSolve's interpreted evaluation instead", stacklevel=2)
+                self.jit = False
+        if out is None:
+            out = cf.Compile()
+        self._done[id(cf)] = (cf, out)
+        return out
+
+
 def biphasic_integrands(fc: FormContext) -> dict:
     """The integrands of the model's terms (per unit reference volume, times the weight w).
 
@@ -97,12 +134,12 @@ def biphasic_integrands(fc: FormContext) -> dict:
 def add_biphasic_terms(a, fc: FormContext, compiled):
     """Add the solid, coupling, Darcy and effect terms to the BilinearForm ``a``.
 
-    ``compiled(cf)`` compiles an integrand (``cf.Compile()``, optionally to machine code).
+    ``compiled`` is an :class:`IntegrandCompiler`.
     """
     terms = biphasic_integrands(fc)
     fc.terms = terms        # kept for the tangent-linear sensitivities (effect hooks run once)
     a += Variation(compiled(terms["energy"]) * dx)
-    a += compiled(terms["history"]) * dx
+    a += compiled(terms["history"], heavy=False) * dx       # no trial function: not in the tangent
     a += compiled(terms["darcy"]) * dx
     for term in terms["residuals"]:
         a += compiled(term) * dx

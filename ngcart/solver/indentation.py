@@ -65,7 +65,7 @@ from ngsolve import (BND, CF, SEGM, BilinearForm, BoundaryFromVolumeCF, Det, Gri
 
 from ..kinematics import displacement_gradient
 from ..slide import STATIONARY, SlidePath
-from .forms import FormContext, add_biphasic_terms
+from .forms import FormContext, IntegrandCompiler, add_biphasic_terms
 from .newton import Newton, NewtonReport
 from .stepper import P_WEIGHT
 
@@ -126,6 +126,7 @@ class IndentationProblem:
         self.mesh, self.model, self.order, self.contact = mesh, model, order, contact
         self.axisymmetric, self.thickness, self.force_factor = False, thickness, force_factor
         self.radius, self.seal, self.solver, self.jit = float(radius), seal, solver, jit
+        self._compiled = IntegrandCompiler(jit)
         self.top, self.sides = top, sides
         self.penalty_factor = float(penalty_factor)
         self.slide_cfl, self.contact_tol = slide_cfl, contact_tol
@@ -270,12 +271,12 @@ class IndentationProblem:
             cs_top = IfPos(self._contact_arg(us, ls, dss), 0, self.c_free)
         else:
             cs_top = self.c_free
-        seep_top = self._compiled(-fc.theta * cs_top * p * q) * dsg
+        seep_top = self._compiled(-fc.theta * cs_top * p * q, heavy=False) * dsg
         for form in (a, self.a_bnd):
             form += contact
             form += seep_top
         if self.sides:
-            seep_sides = self._compiled(-fc.theta * self.c_free * p * q) * ds(self.sides)
+            seep_sides = self._compiled(-fc.theta * self.c_free * p * q, heavy=False) * ds(self.sides)
             a += seep_sides
             self.a_darcy += seep_sides
         self.a = a
@@ -294,9 +295,6 @@ class IndentationProblem:
             cofN_y = CF(1.0)
         self._wp = self._active * ph * cofN_y
         self._dsg = dsg
-
-    def _compiled(self, cf):
-        return cf.Compile(realcompile=True, wait=True) if self.jit else cf.Compile()
 
     def _integrate(self, cf, measure) -> float:
         return ngs.Integrate(cf * measure, self.mesh)
@@ -500,7 +498,7 @@ class IndentationProblem:
             g, n = self.gap(u, d)
             pc = lam if self.contact == "lagrange" else self.eps * IfPos(-g, -g, 0.0)
             self._force_form = BilinearForm(self.X)
-            self._force_form += Variation(self._compiled(pc * (-n[1])) * self.ds_contact)
+            self._force_form += Variation(self._compiled(pc * (-n[1]), heavy=False) * self.ds_contact)
             self._force_grad = self.gf.vec.CreateVector()
         self._force_form.Apply(self.gf.vec, self._force_grad)
         return self.force_factor * self._force_grad.FV().NumPy()

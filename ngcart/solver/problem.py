@@ -19,7 +19,7 @@ import ngsolve as ngs
 from ngsolve import BilinearForm, GridFunction, H1, InnerProduct, LinearForm, NumberSpace, \
     Parameter, Variation, VectorH1, ds
 
-from .forms import FormContext, add_biphasic_terms
+from .forms import FormContext, IntegrandCompiler, add_biphasic_terms
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,8 @@ class BiphasicProblem:
         self.mesh, self.model, self.bnd, self.order = mesh, model, bnd, order
         self.axisymmetric, self.thickness, self.force_factor = axisymmetric, thickness, force_factor
         self.solver = solver
-        self.jit = jit      # compile the integrands to machine code (~10 s per form, 3-5x faster)
+        self.jit = jit      # compile the integrands to machine code (see IntegrandCompiler)
+        self._compiled = IntegrandCompiler(jit)
         V = VectorH1(mesh, order=order + 1, dirichletx=bnd.fix_x, dirichlety=bnd.fix_y)
         Q = H1(mesh, order=order, dirichlet=bnd.drained)
         L = H1(mesh, order=order + 1, definedon=mesh.Boundaries(bnd.platen))
@@ -88,9 +89,6 @@ class BiphasicProblem:
         f_force.Assemble()
         f_fluid.Assemble()
         self._f_force, self._f_fluid = f_force.vec, f_fluid.vec
-
-    def _compiled(self, cf):
-        return cf.Compile(realcompile=True, wait=True) if self.jit else cf.Compile()
 
     # -- degrees of freedom -----------------------------------------------------------------
     def free_dofs(self, force_control: bool):

@@ -134,7 +134,8 @@ class Newton:
         self.timers.residual += time.perf_counter() - t0
         r = self.res.FV().NumPy()
         r[~free_np] = 0.0
-        return float(np.linalg.norm(r))
+        with np.errstate(over="ignore", invalid="ignore"):  # a wild trial iterate: inf, damped
+            return float(np.linalg.norm(r))
 
     def _corr(self, scales) -> float:
         """Scaled max-norm of the correction in ``self.du`` (block by block: u, p, ...)."""

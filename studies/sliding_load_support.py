@@ -199,15 +199,17 @@ def run_case(cond: str, mode: str, settings: dict, out: Path, *, resume=False, p
 
 def claims(res: dict, t_end: float = 93.0) -> list[dict]:
     """The paper's four claims, each with its numbers and True/False (None: runs missing); read
-    at the end of the runs, t_end (the paper's "92 s" is t = 93 s)."""
+    at the end of the runs, t_end (the paper's "92 s" is t = 93 s).  (c) and (d) are read over
+    the sliding runs that exist (``missing`` names the others) as long as C, D and E ran."""
     def fls(cond, mode, when):
         r = res.get((cond, mode))
         return None if r is None else r["summary"][when]["fls"]
 
     out = []
 
-    def add(cid, text, holds, numbers):
-        out.append({"claim": cid, "text": text, "holds": holds, "numbers": numbers})
+    def add(cid, text, holds, numbers, missing=()):
+        out.append({"claim": cid, "text": text, "holds": holds, "numbers": numbers,
+                    "missing": list(missing)})
 
     a = {c: fls(c, "stationary", "ramp_end") for c in "ABD"}
     add("a", "at 1 s, B > A and D > B (modulus distribution and fibrils raise FLS)",
@@ -219,19 +221,23 @@ def claims(res: dict, t_end: float = 93.0) -> list[dict]:
         {f"{c} stat": v for c, v in b.items()})
     s = {c: fls(c, "sliding", "end") for c in "ABCDE"}
     gain = {c: (None if s[c] is None or b[c] is None else s[c] - b[c]) for c in "ABCDE"}
+    # (c) and (d) are read over the conditions that ran (a failed run, e.g. B's slide, is named
+    # in "missing"); they need C, D and E themselves
+    ran = {c: g for c, g in gain.items() if g is not None}
     ok = None
-    if None not in gain.values():
-        ok = bool(all(gain[c] > 0 for c in "ABDE") and gain["C"] <= 0
-                  and gain["D"] == max(gain.values()))
+    if all(c in ran for c in "CDE"):
+        ok = bool(all(ran[c] > 0 for c in "ABDE" if c in ran) and ran["C"] <= 0
+                  and ran["D"] == max(ran.values()))
     add("c", f"at {t_end:g} s sliding raises FLS vs stationary for all but C, drastically for D "
         "(D gains most)",
-        ok, {f"{c} slide-stat": v for c, v in gain.items()})
+        ok, {f"{c} slide-stat": v for c, v in gain.items()}, missing=[c for c in "ABCDE" if c not in ran])
     hs = None if None in b.values() else bool(b["E"] == max(b.values()))
-    hm = None if None in s.values() else bool(s["E"] == max(s.values()))
+    s_ran = {c: v for c, v in s.items() if v is not None}
+    hm = None if s["E"] is None else bool(s["E"] == max(s_ran.values()))
     add("d", f"at {t_end:g} s E is highest both stationary and sliding",
         None if hs is None or hm is None else bool(hs and hm),
         {"E stat": b["E"], "max other stat": _max_other(b), "E slide": s["E"],
-         "max other slide": _max_other(s)})
+         "max other slide": _max_other(s)}, missing=[c for c in "ABCDE" if c not in s_ran])
     return out
 
 
@@ -394,6 +400,8 @@ def print_claims(cl, out=print):
     for c in cl:
         nums = ", ".join(f"{k} {_f(v)}" for k, v in c["numbers"].items())
         holds = "not run" if c["holds"] is None else ("yes" if c["holds"] else "NO")
+        if c["holds"] is not None and c.get("missing"):
+            holds += f" (without {', '.join(c['missing'])}: not run)"
         out(f"| ({c['claim']}) | {c['text']} | {holds} | {nums} |")
 
 

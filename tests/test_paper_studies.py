@@ -200,6 +200,13 @@ def test_claims_logic():
     assert cl == {"a": False, "b": False, "c": False, "d": False}
     missing = study.claims({k: v for k, v in res(fls1, stat, slide).items() if k[1] != "sliding"})
     assert [c["holds"] for c in missing] == [True, True, None, None]
+    # a failed slide of B: (c) and (d) are read over the others and say what is missing
+    no_b = study.claims({k: v for k, v in res(fls1, stat, slide).items() if k != ("B", "sliding")})
+    assert [c["holds"] for c in no_b] == [True, True, True, True]
+    assert [c["missing"] for c in no_b] == [[], [], ["B"], ["B"]]
+    no_b = study.claims({k: v for k, v in res(fls1, stat, dict(slide, E=0.79, C=0.7)).items()
+                         if k != ("B", "sliding")})
+    assert [c["holds"] for c in no_b][2:] == [False, False]
 
 
 def test_sliding_load_support_quick_one_condition(tmp_path, capsys):

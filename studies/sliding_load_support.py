@@ -255,7 +255,8 @@ def _plt():
     return plt
 
 
-def fig_bars(res, conds, path: Path, t_end: float):
+def fig_bars(res, conds, path: Path, t_end: float, failed=None):
+    """Fig. 8 of the paper: W and W_p per condition; ``failed``: "C mode" -> error of a run."""
     plt = _plt()
     panels = [("(a) end of the 1 s ramp", "stationary", "ramp_end"),
               (f"(c) stationary, {t_end - 1:g} s after the ramp", "stationary", "end"),
@@ -266,6 +267,8 @@ def fig_bars(res, conds, path: Path, t_end: float):
         for i, c in enumerate(conds):
             r = res.get((c, mode))
             if r is None:
+                ax.text(i, 0.02, "not run\n(failed)" if failed and f"{c} {mode}" in failed
+                        else "not run", ha="center", va="bottom", fontsize=8, rotation=90)
                 continue
             v = r["summary"][when]
             ax.bar(i, v["W_p"], color="tab:blue", label="fluid" if i == 0 else None)
@@ -473,7 +476,7 @@ def main(argv=None) -> int:
     print_claims(cl)
     for run, why in failures.items():
         print(f"failed run (its claims read 'not run'): {run}: {why}")
-    files = [fig_bars(res, conds, out / "fls_bars.png", t_end),
+    files = [fig_bars(res, conds, out / "fls_bars.png", t_end, failures),
              fig_flow(res, conds, out / "flow_fields.png"),
              fig_seepage(res, conds, out / "surface_seepage.png"),
              fig_time(res, conds, out / "fls_time.png")]

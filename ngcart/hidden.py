@@ -115,8 +115,9 @@ def indentation_available() -> bool:
 #: paper's spring stiffness.  Ramp-hold alone does not single the fibrils out (measured: the
 #: first diagnosis ranks viscoelastic first, as in unconfined loading without unloading), so the
 #: fibril case also withdraws the indenter to half depth, where the tension-only fibrils go slack.
-#: Its data are made at rtol 1e-4 (the fibril runs reject a fifth of their steps; at 1e-5 the
-#: synthesis alone takes most of an hour): the data's time error is still 10x below the fits'.
+#: Its data are made at rtol 1e-4 (the fibril runs reject a fifth of their steps; with data at
+#: 1e-5 the case had not finished its first stage after 2 h): the data's time error is still
+#: 10x below the fits' (rtol 1e-3).
 INDENTATION = indentation_experiment(hold=30.0)
 INDENTATION_WITHDRAW = indentation_experiment(hold=30.0, unload=True)
 INDENTATION_CASES = {c.name: c for c in (

@@ -125,8 +125,8 @@ class IndentationProblem:
             raise ValueError(f"contact must be one of {CONTACTS}")
         self.mesh, self.model, self.order, self.contact = mesh, model, order, contact
         self.axisymmetric, self.thickness, self.force_factor = False, thickness, force_factor
-        self.radius, self.seal, self.solver, self.jit = float(radius), seal, solver, jit
-        self._compiled = IntegrandCompiler(jit)
+        self.radius, self.seal, self.solver = float(radius), seal, solver
+        self._compiled = IntegrandCompiler(jit)     # jit: machine-code integrands
         self.top, self.sides = top, sides
         self.penalty_factor = float(penalty_factor)
         self.slide_cfl, self.contact_tol = slide_cfl, contact_tol

@@ -47,8 +47,7 @@ class BiphasicProblem:
         self.mesh, self.model, self.bnd, self.order = mesh, model, bnd, order
         self.axisymmetric, self.thickness, self.force_factor = axisymmetric, thickness, force_factor
         self.solver = solver
-        self.jit = jit      # compile the integrands to machine code (see IntegrandCompiler)
-        self._compiled = IntegrandCompiler(jit)
+        self._compiled = IntegrandCompiler(jit)     # jit: machine-code integrands
         V = VectorH1(mesh, order=order + 1, dirichletx=bnd.fix_x, dirichlety=bnd.fix_y)
         Q = H1(mesh, order=order, dirichlet=bnd.drained)
         L = H1(mesh, order=order + 1, definedon=mesh.Boundaries(bnd.platen))

@@ -48,6 +48,7 @@ class HiddenCase:
     rtol: float = 1e-3                # time tolerance of the fits
     data_rtol: float = 1e-5           # time tolerance of the synthetic data
     hidden: tuple = ()                # the effects the loop must add (default: truth_effects)
+    jit: bool = False                 # machine-code integrands for the fits (pays off for slow cases)
 
     @property
     def expected(self) -> tuple:
@@ -117,13 +118,14 @@ def indentation_available() -> bool:
 #: fibril case also withdraws the indenter to half depth, where the tension-only fibrils go slack.
 #: Its data are made at rtol 1e-4 (the fibril runs reject a fifth of their steps; with data at
 #: 1e-5 the case had not finished its first stage after 2 h): the data's time error is still
-#: 10x below the fits' (rtol 1e-3).
+#: 10x below the fits' (rtol 1e-3).  Its fits use machine-code integrands (a refit with fibrils
+#: took 45 min interpreted; the compiler costs about 40 s per model structure).
 INDENTATION = indentation_experiment(hold=30.0)
 INDENTATION_WITHDRAW = indentation_experiment(hold=30.0, unload=True)
 INDENTATION_CASES = {c.name: c for c in (
     HiddenCase("fibrils (indentation, 3 speeds)", INDENTATION_WITHDRAW, ("fibrils",),
                dict(E=0.5, k0=0.02, K=3.5), dict(E=0.4, k0=0.03), noise=0.002,
-               options=MeshOptions(order=1, maxh=0.25), data_rtol=1e-4),
+               options=MeshOptions(order=1, maxh=0.25), data_rtol=1e-4, jit=True),
     HiddenCase("strain_permeability (indentation, 3 speeds)", INDENTATION,
                ("strain_permeability",), dict(E=0.5, k0=0.02, M=10.0), dict(E=0.4, k0=0.03),
                noise=0.002, options=MeshOptions(order=1, maxh=0.25)),
@@ -161,7 +163,7 @@ def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
     from .sensitivity import ForwardBank
     data = synthetic(case, seed=seed)
     t0 = time.perf_counter()
-    bank = ForwardBank(data, case.options, rtol=case.rtol)
+    bank = ForwardBank(data, case.options, rtol=case.rtol, jit=case.jit)
     imp = improve(data, base_spec(case), bank=bank, candidates=builtin_effects(), log=log)
     wall = time.perf_counter() - t0
     first = imp.stages[0].diagnosis

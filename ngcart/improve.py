@@ -7,9 +7,14 @@ Stage 0 fits the given model.  Each further stage refits with the best significa
 the last diagnosis and with every other significant one whose predicted chi^2 drop is at least
 half the best's (the score test ranks by a linearisation; close contenders are decided by the
 refit), going down the ranking while none lowers AIC (at most ``max_tries`` refits; an added
-effect starts at the score test's linearised estimate).  The lowest AIC wins; alternatives
-within 10 in AIC are reported as not separated by the data.  The loop stops when the
-verdict is "noise" or "unexplained", when no candidate lowers AIC, or after ``max_stages``.
+effect starts at the score test's linearised estimate).  Once a refit leaves only noise (its
+diagnosis says "noise"), a contender with more free parameters is not refitted: at the noise
+floor it could lower AIC only by fitting noise (k superfluous parameters lower chi^2 by about k,
+less than the 2k AIC charges), and such refits are the slowest (measured: fibrils hidden in
+indentation reach rms/noise 0.91, the viscoelastic contender's refit would cost about an hour).
+The lowest AIC wins; alternatives within 10 in AIC are reported as not separated by the data.
+The loop stops when the verdict is "noise" or "unexplained", when no candidate lowers AIC, or
+after ``max_stages``.
 
 Acceptance: an added effect is kept only if its stage, or a later one, brings rms/noise to at
 most ``far`` (default 2): a library effect that absorbs part of a misfit but leaves it far above
@@ -72,7 +77,7 @@ class Improvement:
     final: Stage
     verdict: str
     explanation: str
-    tried: list = field(default_factory=list)      # refits that did not lower AIC
+    tried: list = field(default_factory=list)      # refits that did not lower AIC, failed or were skipped
     far: float = FAR
     wall_time: float = 0.0
     log: list = field(default_factory=list)
@@ -100,6 +105,9 @@ class Improvement:
                          + (f"  [about as good: {', '.join(a['effect'] for a in s.ambiguous)}]"
                             if s.ambiguous else ""))
         for t in self.tried:
+            if "skipped" in t:
+                lines.append(f"    not refitted + {t['effect']}: {t['skipped']} with fewer parameters")
+                continue
             lines.append(f"    tried + {t['effect']}: " + (f"AIC {t['aic']:.1f} not lower" if t["aic"] is not None
                                                           else f"refit failed ({t['error']})") + " -> not added")
         lines.append(f"[[Final]] effects {list(self.final.fit.effects) or 'none'}: verdict {self.verdict}")
@@ -179,11 +187,18 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
         sig = cur.diagnosis.significant[:max_tries]
         # refit the best candidate, and those whose predicted chi^2 drop is competitive with it
         contenders = [c for c in sig if c.statistic >= COMPETITIVE * sig[0].statistic] if sig else []
-        results = []
-        for cand in sig:
+        results, diagnosed, at_noise = [], {}, None
+        for i, cand in enumerate(sig):
             if cand not in contenders and any(f.aic < cur.fit.aic for _, f in results):
                 break                       # a contender already improved: no need to go on
             free_new = free_for(cur.fit, cand)
+            if at_noise is not None and len(free_new) > len(at_noise[1].free):
+                tried.append({"stage": len(stages), "effect": cand.effect, "aic": None,
+                              "rms_over_noise": None, "skipped": f"+ {at_noise[0].effect} leaves noise"})
+                note(f"  + {cand.effect}: not refitted: + {at_noise[0].effect} already leaves only "
+                     f"noise (rms/noise {at_noise[1].rms_over_noise:.3f}) with fewer free parameters "
+                     f"({len(at_noise[1].free)} < {len(free_new)})")
+                continue
             note(f"refit with + {cand.effect} (predicted rms/noise {cand.predicted_rms_over_noise:.3f}, "
                  f"start {', '.join(f'{k}={v:.3g}' for k, v in cand.estimate.items())}, free {', '.join(free_new)})")
             # start points: the linearised estimate (with and without the fitted parameters'
@@ -202,6 +217,11 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
                 tried.append({"stage": len(stages), "effect": cand.effect, "aic": f2.aic,
                               "rms_over_noise": f2.rms_over_noise})
                 note(f"  + {cand.effect}: AIC {f2.aic:.1f} is not below {cur.fit.aic:.1f}: not added")
+            elif at_noise is None and any(c in contenders for c in sig[i + 1:]):
+                # diagnosed now (not only if chosen) to know whether the contenders still matter
+                diagnosed[cand.effect] = d = diagnose(f2, candidates=candidates, alpha=alpha)
+                if d.verdict == "noise":
+                    at_noise = (cand, f2)
         improving = sorted(((c, f) for c, f in results if f.aic < cur.fit.aic), key=lambda cf: cf[1].aic)
         if not improving:
             stop = "no-improvement"
@@ -213,7 +233,7 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
             note(f"  + {o['effect']} also lowers AIC (rms/noise {o['rms_over_noise']:.3f}, "
                  f"AIC {o['aic']:.1f}, {o['delta_aic']:+.1f} vs the chosen one)")
         cand, f2 = new
-        d2 = diagnose(f2, candidates=candidates, alpha=alpha)
+        d2 = diagnosed.get(cand.effect) or diagnose(f2, candidates=candidates, alpha=alpha)
         stages.append(Stage(f2, d2, cand.effect, cand.predicted_rms_over_noise, cand.p_value,
                             alternatives=others))
         note(f"stage {len(stages) - 1} (+ {cand.effect}): rms/noise = {f2.rms_over_noise:.3f} "

@@ -22,6 +22,8 @@ Every run is cached in ``--out``/runs/<key>.json (re-running recomputes nothing 
 summary.json has the tables with units.
 
     python studies/convergence_indentation.py [--cases stationary,sliding] [--quick] [--out DIR]
+    python studies/convergence_indentation.py --cases sliding --cycles 1 --hf-levels 0.4,0.3,0.2 \
+        --base-hf 0.2 --jit          # the sliding case at affordable resolutions
 
 ``--quick``: coarse levels (stationary: E held to 4 s at hf 0.5/0.35/0.25, rtol 5e-2/2e-2/1e-2;
 sliding: condition A -- the fibril models fail at the first force-controlled step on such coarse
@@ -63,8 +65,9 @@ QUANTITIES = {"stationary": [("peak_force", "N/mm"), ("fls_at_peak", "-"), ("fin
 
 # ----------------------------------------------------------------------------- runs
 
-def run_stationary(settings: dict, out: Path, *, progress=False, log=print) -> dict:
-    """Condition ``settings['condition']``, 10 % in 2 s held to settings['hold_to'] (cached)."""
+def run_stationary(settings: dict, out: Path, *, progress=False, log=print, jit=False) -> dict:
+    """Condition ``settings['condition']``, 10 % in 2 s held to settings['hold_to'] (cached;
+    ``jit``: machine-code integrands, same results to round-off, not in the key)."""
     from ngcart.setups import MeshOptions, build_problem
     from ngcart.solver.stepper import integrate
     key = (f"stationary_{settings['condition']}_hf{settings['hf']:g}_k{settings['order']}"
@@ -78,7 +81,8 @@ def run_stationary(settings: dict, out: Path, *, progress=False, log=print) -> d
     model, _ = paper.condition(settings["condition"])
     t0 = time.perf_counter()
     prob = build_problem(exp.specimen, exp.test, model,
-                         MeshOptions(maxh=settings["hf"], order=settings["order"]), runs=exp.runs)
+                         MeshOptions(maxh=settings["hf"], order=settings["order"]), runs=exp.runs,
+                         jit=jit)
     tr = integrate(prob, exp.runs[0].history, control="displacement", rtol=settings["rtol"],
                    dt0=settings.get("dt0"))
     i = int(np.argmax(tr.force))
@@ -92,13 +96,13 @@ def run_stationary(settings: dict, out: Path, *, progress=False, log=print) -> d
     return data
 
 
-def run_sliding(settings: dict, out: Path, *, progress=False, log=print) -> dict:
+def run_sliding(settings: dict, out: Path, *, progress=False, log=print, jit=False) -> dict:
     s = {"hf": settings["hf"], "order": settings["order"], "rtol": settings["rtol"],
          "cycles": settings["cycles"], "dt0": settings.get("dt0")}
     if settings.get("t_end"):
         s["t_end"] = settings["t_end"]
     r = sls.run_case(settings["condition"], "sliding", s, out, progress=progress, log=log,
-                     snapshot=False)
+                     snapshot=False, jit=jit)
     sm = r["summary"]
     return {"settings": settings, "key": r["key"], "ndof": r["ndof"], "steps": r["steps"],
             "wall_time_s": r["wall_time_s"],
@@ -207,6 +211,10 @@ def main(argv=None) -> int:
     ap.add_argument("--hold-to", type=float, default=None, dest="hold_to")
     ap.add_argument("--cycles", type=int, default=None)
     ap.add_argument("--sliding-condition", default=None)
+    ap.add_argument("--base-hf", type=float, default=None, dest="base_hf",
+                    help="hf (mm) of the order and rtol sweeps (default 0.1; e.g. coarser for sliding)")
+    ap.add_argument("--jit", action="store_true",
+                    help="machine-code integrands (~40 s of compiler per run; same results)")
     ap.add_argument("--out", type=Path, default=ROOT / "studies" / "output" / "convergence_indentation")
     args = ap.parse_args(argv)
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
@@ -219,7 +227,9 @@ def main(argv=None) -> int:
                          **{q: u for c in QUANTITIES.values() for q, u in c}}}
     for case in cases:
         cfg = dict((QUICK if args.quick else FULL)[case])
-        base = cfg.pop("base", BASE)
+        base = dict(cfg.pop("base", BASE))
+        if args.base_hf is not None:
+            base["hf"] = args.base_hf
         if args.hf_levels:
             cfg["hf_levels"] = tuple(float(v) for v in args.hf_levels.split(","))
         if args.orders:
@@ -235,7 +245,7 @@ def main(argv=None) -> int:
         print(f"{case}: {cfg}, base {base}")
         tables = {}
         for sweep, levels, settings in sweeps_for(case, cfg, base):
-            runs = [RUNNERS[case](s, out) for s in settings]
+            runs = [RUNNERS[case](s, out, jit=args.jit) for s in settings]
             an = {q: analyse(levels, [r["values"][q] for r in runs], extrapolate=sweep != "order")
                   for q, _ in QUANTITIES[case]}
             tables[sweep] = {"runs": runs, "analysis": an}

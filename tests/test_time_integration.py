@@ -131,3 +131,21 @@ def test_a_failure_names_pore_closure(unconfined, monkeypatch):
     monkeypatch.setattr(type(prob), "failure_hint", lambda self: "; HINT", raising=False)
     with pytest.raises(SolverError, match=r"injected failure\); HINT; check"):
         integrate(prob, case.experiment.runs[0].history, control="displacement")
+
+
+def test_no_step_below_the_minimum_is_tried(unconfined, monkeypatch):
+    """Cut-backs stop at MIN_STEP_FRACTION x t_end: from dt0 = 1e-10 s (t_end 8 s, minimum
+    8e-12 s) a persistent failure tries 1e-10 and 2.5e-11 s, then raises (not 8 cut-backs down
+    to 1.5e-15 s)."""
+    from ngcart.solver import stepper
+    case, prob = unconfined
+    tried = []
+
+    def fail(self, free, *, scales, key=None):
+        tried.append(prob.dt.Get())
+        return newton_mod.NewtonReport(converged=False, reason="injected failure")
+    monkeypatch.setattr(newton_mod.Newton, "solve", fail)
+    with pytest.raises(SolverError, match="did not converge at t = 0 s"):
+        integrate(prob, case.experiment.runs[0].history, control="displacement", dt0=1e-10)
+    assert tried == pytest.approx([1e-10, 2.5e-11])
+    assert min(tried) >= stepper.MIN_STEP_FRACTION * 8.0

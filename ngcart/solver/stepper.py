@@ -45,6 +45,10 @@ KAPPA = {1: 0.5, 2: 0.25}
 RESTART_FRACTION = 1e-5
 #: weight of the pore-pressure field in the error estimate relative to the observable
 P_WEIGHT = 0.1
+#: smallest step tried, relative to the run's end time: a step that fails below it is hopeless
+#: (measured: a sliding run past pore closure cut its step to 1e-18 s in rounds of 8 cut-backs
+#: separated by accepted slivers before it gave up)
+MIN_STEP_FRACTION = 1e-12
 
 
 @dataclass
@@ -180,13 +184,15 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             if rep.converged:
                 break
             cutbacks_total += 1
-            h /= 4
-        else:
+            h_tried, h = h, h / 4
+            if grid is None and h < MIN_STEP_FRACTION * t_end:
+                break
+        if not rep.converged:
             x[:] = seg_xs[-1]               # the last accepted state (device hints read it)
             hint = getattr(problem, "failure_hint", None)
             hint = hint() if hint is not None else failure_hint(problem)
             raise SolverError(
-                f"Newton did not converge at t = {t:.6g} s even with step {h:.3g} s "
+                f"Newton did not converge at t = {t:.6g} s even with step {h_tried:.3g} s "
                 f"({rep.reason}){hint}; check the parameters "
                 f"(e.g. very large M or tiny permeability) or refine the mesh", time=t, dt=h)
         obs = problem.delta if force_control else problem.force

@@ -34,7 +34,10 @@ def interpolate_segments(t, y, ts, breakpoints) -> np.ndarray:
         inside = (t >= a - tol) & (t <= b + tol)
         sel = seg == k
         if np.count_nonzero(inside) >= 2:
-            out[sel] = PchipInterpolator(t[inside], y[inside], extrapolate=True)(ts[sel])
+            # a near-flat pair of slopes (e.g. 1e-310) overflows scipy's harmonic mean to inf,
+            # which gives the correct zero slope there: not worth a warning
+            with np.errstate(over="ignore", divide="ignore"):
+                out[sel] = PchipInterpolator(t[inside], y[inside], extrapolate=True)(ts[sel])
         else:
             out[sel] = np.interp(ts[sel], t, y)
     return out

@@ -11,6 +11,7 @@ Both with "condition E": finite strain + depth_modulus + strain_permeability + f
     python studies/bench_indenter.py --quick      # coarse mesh, short runs (< 60 s)
     python studies/bench_indenter.py --only ii --tstop 3   # the slide to t = 3 s, extrapolated
     python studies/bench_indenter.py --only i --hf 0.05 --order 1 --rtol 1e-3
+    python studies/bench_indenter.py --cost --jit  # what one Newton iteration of (ii) costs
 
 Single-threaded (ngsolve.SetNumThreads(1)); wall and CPU (process) time are both reported.
 """
@@ -22,6 +23,7 @@ import os
 # one BLAS thread (set before numpy is imported): a second OpenBLAS thread only spins on this
 # 2-core machine and slows the residual evaluations down 2x
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import math
 import sys
 import time
 
@@ -94,15 +96,61 @@ def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, L=10.0, target=TARGET_
     return out
 
 
-def run_sliding(hf, order, rtol, cycles, load=0.5, L=25.0, stroke=4.0, speed=4.0,
-                target=TARGET_II, progress=True, tstop=None, jit=False):
-    t0, c0 = time.perf_counter(), time.process_time()
+def sliding_problem(hf, order, cycles, *, L=25.0, stroke=4.0, speed=4.0, jit=False):
+    """(problem, path) of (ii): the strip refined along the whole sliding path."""
     zone = stroke + 3.2
     mesh = geometries.indentation_strip(L, H, maxh=0.3, fine_maxh=hf, fine_zone=(-zone, zone),
                                         fine_depth=0.5)
     path = reciprocating(stroke, speed, cycles, start=1.0)
     prob = IndentationProblem(mesh, condition_e(), radius=R, thickness=H, order=order, path=path,
                               jit=jit)
+    return prob, path
+
+
+def run_cost(hf, order, jit=False, speed=4.0, slide_time=92.0, repeat=3):
+    """The cost floor of (ii): the parts of one Newton iteration on the sliding mesh (best of
+    ``repeat``) times the steps the slide limit h_c/v demands.  The state is a small uniform
+    compression (no contact; displacement-control dofs): the timings depend on the mesh and
+    the forms, not on the state."""
+    prob, _ = sliding_problem(hf, order, 1, speed=speed, jit=jit)
+    free = prob.free_dofs(False)
+    prob.gf.components[0].Set(ngs.CF((0.0004 * ngs.x, -0.02 * ngs.y / H)))
+    res, du = prob.gf.vec.CreateVector(), prob.gf.vec.CreateVector()
+    inv = []
+
+    def best(f):
+        ts = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            f()
+            ts.append(time.perf_counter() - t0)
+        return min(ts)
+
+    def factorise():
+        inv[:] = [prob.a.mat.Inverse(free, inverse="umfpack")]
+
+    def solve():
+        du.data = inv[0] * res
+    t = {"residual": best(lambda: prob.a.Apply(prob.gf.vec, res)),
+         "assembly": best(lambda: prob.a.AssembleLinearization(prob.gf.vec)),
+         "factorisation": best(factorise)}
+    t["solve"] = best(solve)
+    steps = int(math.ceil(slide_time / (prob.h_contact / speed)))
+    one = t["assembly"] + t["factorisation"] + 2 * (t["residual"] + t["solve"])
+    print(f"\n== cost floor of (ii): {prob.ndof} dofs, order {order}, jit {jit}")
+    print("   " + ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in t.items()))
+    print(f"   slide limit h_c/v = {prob.h_contact / speed:.3g} s -> at least {steps} steps for "
+          f"{slide_time:g} s of sliding")
+    print(f"   one iteration with a fresh tangent (assembly + factorisation + 2 residuals + 2 "
+          f"solves) {one * 1e3:.0f} ms -> {steps * one / 60:.1f} min at one per step; the "
+          f"factorisations alone {steps * t['factorisation'] / 60:.1f} min")
+    return {"dofs": prob.ndof, "timers_s": t, "steps": steps, "floor_s": steps * one}
+
+
+def run_sliding(hf, order, rtol, cycles, load=0.5, L=25.0, stroke=4.0, speed=4.0,
+                target=TARGET_II, progress=True, tstop=None, jit=False):
+    t0, c0 = time.perf_counter(), time.process_time()
+    prob, path = sliding_problem(hf, order, cycles, L=L, stroke=stroke, speed=speed, jit=jit)
     setup = time.perf_counter() - t0
     T_full = float(path.times[-1])
     T = min(T_full, tstop) if tstop else T_full      # stop early (then extrapolate)
@@ -164,6 +212,9 @@ def main(argv=None):
     ap.add_argument("--tstop", type=float, default=None,
                     help="stop the slide (ii) at this time (s) and extrapolate")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--cost", action="store_true",
+                    help="only time the parts of one Newton iteration on the (ii) mesh and "
+                         "print the cost floor of the 92 s slide")
     ap.add_argument("--jit", action="store_true",
                     help="compile the integrands to machine code (~12 s of compiler time each; "
                          "set-up time is part of the wall time reported)")
@@ -179,6 +230,10 @@ def main(argv=None):
     print(f"targets: (i) < {TARGET_I:.0f} s wall, (ii) < {TARGET_II:.0f} s wall for 23 cycles "
           f"(hf 0.1 mm, order 1)")
     res = {}
+    if a.cost:
+        with ngs.TaskManager() if a.threads > 1 else _null():
+            run_cost(hf, a.order, jit=a.jit)
+        return res
     with ngs.TaskManager() if a.threads > 1 else _null():
         if a.only in (None, "i"):
             res["i"] = run_stationary(hf, a.order, a.rtol,

@@ -5,9 +5,11 @@
 (ii) sliding: 0.5 N/mm force control (1 s ramp, then held) on a 25 mm strip, the indenter
      reciprocating +-4 mm at 4 mm/s for 23 cycles (92 s).  Target: < 10 min wall.
 Both with "condition E": finite strain + depth_modulus + strain_permeability + fibrils
-(directions x, y), E = 0.44 MPa, nu = 0.125, k0 = 0.02943 mm^4/(N s), seepage 1 mm^3/(N s).
+(directions x, y), E = 0.44 MPa, nu = 0.125, k0 = 0.02943 mm^4/(N s), seepage 1 mm^3/(N s),
+at the resolution of 1 % accuracy found by studies/convergence_indentation.py (RESOLUTION:
+hf 0.1 mm under the indenter for (i), 0.3 mm along the sliding path for (ii), order 1).
 
-    python studies/bench_indenter.py              # the full benchmark (hf 0.1 mm, order 1)
+    python studies/bench_indenter.py              # the full benchmark (order 1; hf 0.1 / 0.3 mm)
     python studies/bench_indenter.py --quick      # coarse mesh, short runs (< 60 s)
     python studies/bench_indenter.py --only ii --tstop 3   # the slide to t = 3 s, extrapolated
     python studies/bench_indenter.py --only i --hf 0.05 --order 1 --rtol 1e-3
@@ -43,7 +45,10 @@ from ngcart.solver.indentation import IndentationProblem
 TARGET_I = 30.0       # s wall, stationary run
 TARGET_II = 600.0     # s wall, 23-cycle slide
 R, H = 5.0, 1.5
-#: True when the run uses the settings the targets refer to (hf 0.1 mm, order 1, rtol 1e-3)
+#: the resolution of 1 % accuracy (studies/convergence_indentation.py, README): the stationary
+#: peak force and W_p/W need hf 0.1 mm, the sliding W_p/W hf 0.3 mm (order 1, rtol 1e-3)
+RESOLUTION = {"i": 0.1, "ii": 0.3}
+#: True when the run uses the settings the targets refer to (RESOLUTION, order 1, rtol 1e-3)
 OFFICIAL = [True]
 
 
@@ -220,26 +225,31 @@ def main(argv=None):
                          "set-up time is part of the wall time reported)")
     a = ap.parse_args(argv)
     ngs.SetNumThreads(a.threads)
-    hf = a.hf or (0.3 if a.quick else 0.1)
+    hf = {k: a.hf or (0.3 if a.quick else v) for k, v in RESOLUTION.items()}
     if a.quick and a.rtol == 1e-3:
         a.rtol = 1e-2
     cycles = a.cycles or (1 if a.quick else 23)
-    OFFICIAL[0] = not a.quick and hf == 0.1 and a.order == 1 and a.rtol == 1e-3
-    print(f"bench_indenter: hf {hf} mm, order {a.order}, rtol {a.rtol}, cycles {cycles}, "
-          f"threads {a.threads}, jit {a.jit}" + (" (quick)" if a.quick else ""))
+
+    def official(run):
+        OFFICIAL[0] = (not a.quick and hf[run] == RESOLUTION[run] and a.order == 1
+                       and a.rtol == 1e-3)
+    print(f"bench_indenter: hf (i) {hf['i']} mm, (ii) {hf['ii']} mm, order {a.order}, rtol {a.rtol}, "
+          f"cycles {cycles}, threads {a.threads}, jit {a.jit}" + (" (quick)" if a.quick else ""))
     print(f"targets: (i) < {TARGET_I:.0f} s wall, (ii) < {TARGET_II:.0f} s wall for 23 cycles "
-          f"(hf 0.1 mm, order 1)")
+          f"(order 1, hf for 1 % accuracy: (i) {RESOLUTION['i']} mm, (ii) {RESOLUTION['ii']} mm)")
     res = {}
     if a.cost:
         with ngs.TaskManager() if a.threads > 1 else _null():
-            run_cost(hf, a.order, jit=a.jit)
+            run_cost(hf["ii"], a.order, jit=a.jit)
         return res
     with ngs.TaskManager() if a.threads > 1 else _null():
         if a.only in (None, "i"):
-            res["i"] = run_stationary(hf, a.order, a.rtol,
+            official("i")
+            res["i"] = run_stationary(hf["i"], a.order, a.rtol,
                                       tend=2.5 if a.quick else 182.0, jit=a.jit)
         if a.only in (None, "ii"):
-            res["ii"] = run_sliding(hf, a.order, a.rtol, cycles,
+            official("ii")
+            res["ii"] = run_sliding(hf["ii"], a.order, a.rtol, cycles,
                                     tstop=a.tstop or (1.05 if a.quick else None), jit=a.jit)
     print("\nsummary:")
     for k, r in res.items():

@@ -11,7 +11,8 @@ effect starts at the score test's linearised estimate).  Once a refit leaves onl
 diagnosis says "noise"), a contender with more free parameters is not refitted: at the noise
 floor it could lower AIC only by fitting noise (k superfluous parameters lower chi^2 by about k,
 less than the 2k AIC charges), and such refits are the slowest (measured: fibrils hidden in
-indentation reach rms/noise 0.91, the viscoelastic contender's refit would cost about an hour).
+indentation reach rms/noise 0.91; the viscoelastic contender's refit ran at ~8 min per
+evaluation and was stopped unfinished).
 The lowest AIC wins; alternatives within 10 in AIC are reported as not separated by the data.
 The loop stops when the verdict is "noise" or "unexplained", when no candidate lowers AIC, or
 after ``max_stages``.

@@ -31,10 +31,11 @@ RUN_KEYS = ("name", "data", "program", "slide")
 #: [test] options: key -> (dimension, or a tuple of allowed strings; test kinds; default)
 #: seepage: c_s of the free-draining surfaces (mm^3/(N s)); contact: the indenter's contact
 #: method (augmented Lagrangian or penalty, see ngcart.solver.indentation); penalty_factor:
-#: beta in c = beta E / h_c (the penalty of "penalty", the active-set parameter of "lagrange")
+#: beta in c = beta E / h_c (the penalty of "penalty", the active-set parameter of "lagrange");
+#: None: the method's own default (ngcart.solver.indentation.PENALTY_FACTOR: 100 and 1)
 TEST_OPTIONS = {"seepage": ("seepage", ("indentation",), 1.0),
                 "contact": (("lagrange", "penalty"), ("indentation",), "lagrange"),
-                "penalty_factor": ("dimensionless", ("indentation",), 100.0)}
+                "penalty_factor": ("dimensionless", ("indentation",), None)}
 #: a measured force drive is simplified to within max(1e-3 x peak, NOISE_TOLERANCE x noise)
 NOISE_TOLERANCE = 5.0
 
@@ -176,7 +177,8 @@ def _test(table, *, file) -> Test:
                 raise InputError(f"{key} = {table[key]!r} is {'negative' if v < 0 else 'zero'}",
                                  file=file, where=f"[test] {key}",
                                  fix="give a value >= 0 (0 seals the surface)" if key == "seepage"
-                                 else "give a value > 0 (default 100)")
+                                 else "give a value > 0 (default 100 for contact = \"penalty\", "
+                                 "1 for \"lagrange\")")
             options[key] = v
     return Test(kind, choice(table["control"], CONTROLS, file=file, where="[test] control"), options)
 

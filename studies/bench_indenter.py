@@ -14,6 +14,7 @@ hf 0.1 mm under the indenter for (i), 0.3 mm along the sliding path for (ii), or
     python studies/bench_indenter.py --only ii --tstop 3   # the slide to t = 3 s, extrapolated
     python studies/bench_indenter.py --only i --hf 0.05 --order 1 --rtol 1e-3
     python studies/bench_indenter.py --cost --jit  # what one Newton iteration of (ii) costs
+    python studies/bench_indenter.py --only ii --jit --threads 2   # both cores (assembly, residual)
 
 Single-threaded (ngsolve.SetNumThreads(1)); wall and CPU (process) time are both reported.
 """
@@ -140,12 +141,14 @@ def run_cost(hf, order, jit=False, speed=4.0, slide_time=92.0, repeat=3):
          "assembly": best(lambda: prob.a.AssembleLinearization(prob.gf.vec)),
          "factorisation": best(factorise)}
     t["solve"] = best(solve)
-    steps = int(math.ceil(slide_time / (prob.h_contact / speed)))
+    limit = prob.slide_cfl * prob.h_contact / speed       # the stepper's max_step while sliding
+    steps = int(math.ceil(slide_time / limit))
     one = t["assembly"] + t["factorisation"] + 2 * (t["residual"] + t["solve"])
     print(f"\n== cost floor of (ii): {prob.ndof} dofs, order {order}, jit {jit}")
     print("   " + ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in t.items()))
-    print(f"   slide limit h_c/v = {prob.h_contact / speed:.3g} s -> at least {steps} steps for "
-          f"{slide_time:g} s of sliding")
+    print(f"   slide limit slide_cfl h_c/v = {prob.slide_cfl:g} x {prob.h_contact:.3g} mm / "
+          f"{speed:g} mm/s = {limit:.3g} s -> at least {steps} steps for {slide_time:g} s of "
+          f"sliding")
     print(f"   one iteration with a fresh tangent (assembly + factorisation + 2 residuals + 2 "
           f"solves) {one * 1e3:.0f} ms -> {steps * one / 60:.1f} min at one per step; the "
           f"factorisations alone {steps * t['factorisation'] / 60:.1f} min")
@@ -192,8 +195,8 @@ def run_sliding(hf, order, rtol, cycles, load=0.5, L=25.0, stroke=4.0, speed=4.0
         # the slide's cost per simulated second (after the 1 s ramp) times 92 s
         ramp = int(np.searchsorted(tr.time, 1.0))
         print(f"   steps: {ramp} in the ramp, {slide_steps} sliding (mean dt "
-              f"{(T - 1.0) / max(1, slide_steps):.3g} s; the slide CFL limit is "
-              f"{prob.h_contact / speed:.3g} s)")
+              f"{(T - 1.0) / max(1, slide_steps):.3g} s; the slide limit slide_cfl h_c/v is "
+              f"{prob.slide_cfl * prob.h_contact / speed:.3g} s)")
         if T > 1.0 and at_ramp_end[0] is not None:
             w1 = at_ramp_end[0]
             est = w1 + (wall - w1) * 92.0 / (T - 1.0)

@@ -9,7 +9,7 @@ import geometries
 from ngcart.model import Biphasic
 from ngcart.protocol import LoadHistory
 from ngcart.slide import parse_slide
-from ngcart.solver.indentation import IndentationProblem
+from ngcart.solver.indentation import CONTACT_TOL, IndentationProblem
 from ngcart.solver.stepper import integrate
 
 R = 5.0
@@ -79,19 +79,25 @@ def _ramp(depth=0.15, ramp=1.0, hold=1.0):
 
 
 def test_result_does_not_depend_on_the_contact_parameter(strip_mesh):
-    """Augmented Lagrangian: raising c 10x changes the peak force by < 1e-6 (the conditions are
-    satisfied exactly at the collocation points; c only steers the active-set updates)."""
+    """Augmented Lagrangian: raising c 100x (from the default beta 1) changes the force by
+    < 1e-5 of its peak: the conditions are satisfied exactly at the collocation points and c only
+    steers the active-set updates, except at a node that sits at the switch, which is accepted
+    with a violation up to contact_tol (1e-5 of the block scales; measured: one such node at
+    beta 10-1000, none at beta 1; force 3.1e-6, fluid force 1.25e-5 of the peak -- the fluid
+    force also counts the sealed Gauss points by the sign of lam, so the node's neighbourhood
+    weighs more there; beta 10, 100 and 1000 agree to 3e-10)."""
     runs = {}
     grid = None
-    for beta in (100.0, 1000.0):
+    for beta in (1.0, 100.0):
         prob = IndentationProblem(strip_mesh, Biphasic("small"), radius=R, thickness=1.5,
                                   order=1, penalty_factor=beta)
         tr = integrate(prob, _ramp(), control="displacement", rtol=1e-2, times=grid)
         grid = tr.time
         runs[beta] = tr
-    f1, f2 = runs[100.0].force, runs[1000.0].force
-    assert np.max(np.abs(f2 - f1)) < 1e-6 * np.max(f1)
-    assert np.max(np.abs(runs[1000.0].fluid_force - runs[100.0].fluid_force)) < 1e-6 * np.max(f1)
+    f1, f2 = runs[1.0].force, runs[100.0].force
+    tol = CONTACT_TOL * np.max(f1)
+    assert np.max(np.abs(f2 - f1)) < tol
+    assert np.max(np.abs(runs[100.0].fluid_force - runs[1.0].fluid_force)) < 10 * tol
 
 
 @pytest.mark.slow

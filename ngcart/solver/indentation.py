@@ -22,7 +22,8 @@ points of every surface segment (the same rule integrates the contact virtual wo
     + int [lam/c - (lam/c - g) chi] mu dA = 0,  chi = [lam - c g > 0]  (contact conditions)
 i.e. g = 0 where chi = 1 (active) and lam = 0 elsewhere, and the solution satisfies lam >= 0,
 g >= 0, lam g = 0 at those points; it does not depend on c = beta E / h_c (beta =
-``penalty_factor``, default 100), which only steers the active-set updates.  The system is
+``penalty_factor``, default 1 for this method, see PENALTY_FACTOR), which only steers the
+active-set updates.  The system is
 solved by semi-smooth Newton written as a primal-dual active-set loop
 (:class:`ActiveSetNewton`): chi (and the seal, below) are frozen during an inner Newton solve,
 which is then smooth and converges quadratically from the predictor; chi is re-evaluated from
@@ -33,7 +34,7 @@ below ``contact_tol`` x its scale.
 ``contact="penalty"``: the stationarity of  int eps/2 <-g>_+^2 dA - F d  (Gauss points with
 ``contact_bonus_order`` extra orders), contact pressure eps <-g>_+, eps = beta E / h_c: the
 penetration p_c/eps ~ h_c p_c/(beta E) is ~1e-3 of the depth.  The active set is implicit
-(IfPos on the iterate, plain Newton with line search).  Kept for comparison: it needs several
+(IfPos on the iterate, plain Newton with line search; beta default 100).  Kept for comparison: it needs several
 times more Newton iterations (the active set changes one Gauss point at a time).
 
 The d-equation makes the vertical contact force  int lam (-n_y) dA  equal the load F under force
@@ -69,12 +70,23 @@ from .forms import FormContext, IntegrandCompiler, add_biphasic_terms
 from .newton import Newton, NewtonReport
 from .stepper import P_WEIGHT
 
-#: default beta in c (or eps) = beta E / h_c
-PENALTY_FACTOR = 100.0
+#: default beta in c = beta E / h_c, per contact method.  "penalty": the penalty itself
+#: (penetration ~1e-3 of the depth).  "lagrange": only the active-set parameter of
+#: chi = [lam - c g > 0]; the solution does not depend on it, the iterations do: with beta 100
+#: a trailing point that the moved indenter leaves by a predicted gap of 0.02-0.08 mm is dropped
+#: at once although its pressure (0.05-0.4 MPa) says it stays; beta 1 weighs the two alike.
+#: Measured (condition E sliding, hf 0.3, 3 s, slide_cfl 0.5): beta 100 -> 1: Newton
+#: iterations 1294 -> 1004, factorisations 1005 -> 762, cut-backs 5 -> 1; W_p/W equal to 1e-5.
+PENALTY_FACTOR = {"lagrange": 1.0, "penalty": 100.0}
 #: default seepage coefficient of a free-draining surface (mm^3/(N s)), paper Table 1
 SEEPAGE = 1.0
-#: while sliding, a step moves the indenter by at most this many surface elements (max_step)
-SLIDE_CFL = 1.0
+#: while sliding, a step moves the indenter by at most this many surface elements (max_step).
+#: Measured (condition E, hf 0.3, 3 s of sliding): at 1.0 the full step fails Newton every few
+#: steps (strain-dependent permeability, M = 38: a full Newton step changes k by orders of
+#: magnitude at the leading edge), each failure costs 25 iterations and a quarter step, and the
+#: error estimate then regrows the step slowly -- 166 steps, 1525 iterations; at 0.5 the steps
+#: stay at the limit: 137 steps, 1004 iterations (with beta 1), 0.25: 218 steps, 1544.
+SLIDE_CFL = 0.5
 #: accepted violation of the contact conditions at a node sitting at the switch (relative)
 CONTACT_TOL = 1e-5
 CONTACTS = ("lagrange", "penalty")
@@ -112,7 +124,7 @@ class IndentationProblem:
 
     def __init__(self, mesh, model, *, radius: float, thickness: float, order: int = 2,
                  contact: str = "lagrange", seepage: float = SEEPAGE,
-                 penalty_factor: float = PENALTY_FACTOR, h_contact: float | None = None,
+                 penalty_factor: float | None = None, h_contact: float | None = None,
                  path: SlidePath | None = None, seal: str = "implicit", force_factor: float = 1.0,
                  solver: str | None = None, jit: bool = False, contact_bonus_order: int = 4,
                  slide_cfl: float = SLIDE_CFL, contact_tol: float = CONTACT_TOL,
@@ -128,7 +140,8 @@ class IndentationProblem:
         self.radius, self.seal, self.solver = float(radius), seal, solver
         self._compiled = IntegrandCompiler(jit)     # jit: machine-code integrands
         self.top, self.sides = top, sides
-        self.penalty_factor = float(penalty_factor)
+        self.penalty_factor = float(PENALTY_FACTOR[contact] if penalty_factor is None
+                                    else penalty_factor)
         self.slide_cfl, self.contact_tol = slide_cfl, contact_tol
         self.bonus = contact_bonus_order
         self.h_contact = float(h_contact) if h_contact else _smallest_segment(mesh, top)

@@ -16,7 +16,8 @@ hf 0.1 mm under the indenter for (i), 0.3 mm along the sliding path for (ii), or
     python studies/bench_indenter.py --cost --jit  # what one Newton iteration of (ii) costs
     python studies/bench_indenter.py --only ii --jit --threads 2   # both cores (assembly, residual)
 
-Single-threaded (ngsolve.SetNumThreads(1)); wall and CPU (process) time are both reported.
+Single-threaded by default (ngsolve.SetNumThreads(1)); --threads 2 runs assembly and residual
+in NGSolve's task manager (UMFPACK stays serial); wall and CPU (process) time are both reported.
 """
 from __future__ import annotations
 

@@ -34,8 +34,9 @@ below ``contact_tol`` x its scale.
 ``contact="penalty"``: the stationarity of  int eps/2 <-g>_+^2 dA - F d  (Gauss points with
 ``contact_bonus_order`` extra orders), contact pressure eps <-g>_+, eps = beta E / h_c: the
 penetration p_c/eps ~ h_c p_c/(beta E) is ~1e-3 of the depth.  The active set is implicit
-(IfPos on the iterate, plain Newton with line search; beta default 100).  Kept for comparison: it needs several
-times more Newton iterations (the active set changes one Gauss point at a time).
+(IfPos on the iterate, plain Newton with line search; beta default 100).  Kept for comparison:
+it needs several times more Newton iterations (the active set changes one Gauss point at a
+time).
 
 The d-equation makes the vertical contact force  int lam (-n_y) dA  equal the load F under force
 control; under displacement control d is prescribed and that integral is the reaction force.
@@ -76,7 +77,8 @@ from .stepper import P_WEIGHT
 #: a trailing point that the moved indenter leaves by a predicted gap of 0.02-0.08 mm is dropped
 #: at once although its pressure (0.05-0.4 MPa) says it stays; beta 1 weighs the two alike.
 #: Measured (condition E sliding, hf 0.3, 3 s, slide_cfl 0.5): beta 100 -> 1: Newton
-#: iterations 1294 -> 1004, factorisations 1005 -> 762, cut-backs 5 -> 1; W_p/W equal to 1e-5.
+#: iterations 1294 -> 1004, factorisations 1005 -> 762, cut-backs 5 -> 1; W_p/W at 4 s 0.98377
+#: vs 0.98427 (their own time grids; on one grid they agree to contact_tol, see the tests).
 PENALTY_FACTOR = {"lagrange": 1.0, "penalty": 100.0}
 #: default seepage coefficient of a free-draining surface (mm^3/(N s)), paper Table 1
 SEEPAGE = 1.0

@@ -142,7 +142,7 @@ def run_cost(hf, order, jit=False, speed=4.0, slide_time=92.0, repeat=3):
          "assembly": best(lambda: prob.a.AssembleLinearization(prob.gf.vec)),
          "factorisation": best(factorise)}
     t["solve"] = best(solve)
-    limit = prob.slide_cfl * prob.h_contact / speed       # the stepper's max_step while sliding
+    limit = prob.slide_step(speed)           # the stepper's max_step while sliding
     steps = int(math.ceil(slide_time / limit))
     one = t["assembly"] + t["factorisation"] + 2 * (t["residual"] + t["solve"])
     print(f"\n== cost floor of (ii): {prob.ndof} dofs, order {order}, jit {jit}")
@@ -197,7 +197,7 @@ def run_sliding(hf, order, rtol, cycles, load=0.5, L=25.0, stroke=4.0, speed=4.0
         ramp = int(np.searchsorted(tr.time, 1.0))
         print(f"   steps: {ramp} in the ramp, {slide_steps} sliding (mean dt "
               f"{(T - 1.0) / max(1, slide_steps):.3g} s; the slide limit slide_cfl h_c/v is "
-              f"{prob.slide_cfl * prob.h_contact / speed:.3g} s)")
+              f"{prob.slide_step(speed):.3g} s)")
         if T > 1.0 and at_ramp_end[0] is not None:
             w1 = at_ramp_end[0]
             est = w1 + (wall - w1) * 92.0 / (T - 1.0)

@@ -80,7 +80,7 @@ def _ramp(depth=0.15, ramp=1.0, hold=1.0):
 
 def test_result_does_not_depend_on_the_contact_parameter(strip_mesh):
     """Augmented Lagrangian: raising c 100x (from the default beta 1) changes the force by
-    < 1e-5 of its peak: the conditions are satisfied exactly at the collocation points and c only
+    < 1e-5 of its peak and the fluid force by < 1e-4: the conditions are satisfied exactly at the collocation points and c only
     steers the active-set updates, except at a node that sits at the switch, which is accepted
     with a violation up to contact_tol (1e-5 of the block scales; measured: one such node at
     beta 10-1000, none at beta 1; force 3.1e-6, fluid force 1.25e-5 of the peak -- the fluid
@@ -211,7 +211,7 @@ def test_sliding_steps_follow_the_path_not_the_advected_pressure(strip_mesh):
             assert prob.time_error_weights(0.6) == (1.0, 0.0)
             assert prob.time_error_weights(0.4) == (1.0, P_WEIGHT)
         tr = integrate(prob, hist, control="force", rtol=1e-3, dt0=1e-4)
-        runs[name] = (tr, prob.slide_cfl * prob.h_contact / 4.0)
+        runs[name] = (tr, prob.slide_step(4.0))
     (a, cfl), (b, _) = runs["depth only"], runs["with pressure"]
     sliding = a.time[1:] > 0.5 + 1e-9
     assert np.max(np.diff(a.time)[sliding]) <= cfl * (1 + 1e-9)

@@ -460,13 +460,18 @@ class IndentationProblem:
         return bool(np.array_equal(new, self._frozen)), max(tension, penetration, flip), new
 
     # -- time step control ------------------------------------------------------------------
+    def slide_step(self, speed: float) -> float:
+        """The step (s) in which the indenter, sliding at ``speed`` (mm/s), moves slide_cfl
+        surface elements: slide_cfl h_c / v."""
+        return self.slide_cfl * self.h_contact / speed
+
     def max_step(self, t: float) -> float:
         """Largest step from t: while sliding the indenter moves at most slide_cfl surface
         elements (h_c) per step, and steps land on the slide's reversals."""
         v = abs(self.path.velocity(t * (1 + 1e-12) + 1e-15))
         out = math.inf
         if v > 0:
-            out = self.slide_cfl * self.h_contact / v
+            out = self.slide_step(v)
         kinks = self.path.kinks
         nxt = kinks[kinks > t * (1 + 1e-12) + 1e-12]
         if nxt.size:

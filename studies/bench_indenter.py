@@ -4,8 +4,9 @@
      hold to 182 s, displacement control.  Target: < 30 s wall.
 (ii) sliding: 0.5 N/mm force control (1 s ramp, then held) on a 25 mm strip, the indenter
      reciprocating +-4 mm at 4 mm/s for 23 cycles (92 s).  Target: < 10 min wall.
-Both with "condition E": finite strain + depth_modulus + strain_permeability + fibrils
-(directions x, y), E = 0.44 MPa, nu = 0.125, k0 = 0.02943 mm^4/(N s), seepage 1 mm^3/(N s),
+Both with "condition E" (ngcart.paper): finite strain + depth_modulus + strain_permeability +
+fibrils (directions x, y), E = 0.44 MPa, nu = 0.125, k0 = 0.02943 mm^4/(N s), M = 38, K = 3.5 MPa,
+seepage 1 mm^3/(N s),
 at the resolution of 1 % accuracy found by studies/convergence_indentation.py (RESOLUTION:
 hf 0.1 mm under the indenter for (i), 0.3 mm along the sliding path for (ii), order 1).
 
@@ -15,6 +16,9 @@ hf 0.1 mm under the indenter for (i), 0.3 mm along the sliding path for (ii), or
     python studies/bench_indenter.py --only i --hf 0.05 --order 1 --rtol 1e-3
     python studies/bench_indenter.py --cost --jit  # what one Newton iteration of (ii) costs
     python studies/bench_indenter.py --only ii --jit --threads 2   # both cores (assembly, residual)
+    python studies/bench_indenter.py --only i --condition C        # what an effect costs (C: E
+                                                                   # without fibrils)
+    python studies/bench_indenter.py --only i --fibril-smoothing 1e-2   # smoothed fibril switch
 
 Single-threaded by default (ngsolve.SetNumThreads(1)); --threads 2 runs assembly and residual
 in NGSolve's task manager (UMFPACK stays serial); wall and CPU (process) time are both reported.
@@ -22,6 +26,7 @@ in NGSolve's task manager (UMFPACK stays serial); wall and CPU (process) time ar
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 
 # one BLAS thread (set before numpy is imported): a second OpenBLAS thread only spins on this
@@ -37,7 +42,7 @@ import numpy as np
 import ngsolve as ngs
 
 import geometries
-from ngcart.effects import make_effect
+from ngcart import paper
 from ngcart.model import Biphasic
 from ngcart.protocol import LoadHistory
 from ngcart.slide import reciprocating
@@ -54,11 +59,21 @@ RESOLUTION = {"i": 0.1, "ii": 0.3}
 OFFICIAL = [True]
 
 
-def condition_e():
-    effects = [make_effect("depth_modulus"), make_effect("strain_permeability"),
-               make_effect("fibrils", options={"directions": ["x", "y"]})]
-    return Biphasic("finite", effects=effects, E=0.44, nu=0.125, k0=0.02943, depth_s=1.0,
-                    M=38.0, e0=4.0, K=3.5)
+#: the model condition of the runs (``--condition``; the targets refer to E) and the fibrils'
+#: smoothing width (``--fibril-smoothing``; the targets refer to 0, the paper's sharp switch)
+CONDITION = ["E"]
+FIBRIL_SMOOTHING = [0.0]
+
+
+def model():
+    """The paper's model condition CONDITION[0] (ngcart.paper: A-E of Fig. 8, Table 1 values),
+    its fibrils smoothed by FIBRIL_SMOOTHING[0] (ngcart.effects.fibrils, option smoothing)."""
+    spec = paper.condition_spec(CONDITION[0])
+    if FIBRIL_SMOOTHING[0] and "fibrils" in spec.effects:
+        options = dict(spec.options)
+        options["fibrils"] = {**options.get("fibrils", {}), "smoothing": FIBRIL_SMOOTHING[0]}
+        spec = dataclasses.replace(spec, options=options)
+    return Biphasic.from_spec(spec)
 
 
 def _report(name, prob, tr, wall, cpu, setup, target, extra=""):
@@ -68,7 +83,7 @@ def _report(name, prob, tr, wall, cpu, setup, target, extra=""):
            "rejected": st["rejected"], "cutbacks": st["cutbacks"],
            "newton": st["newton_iterations"], "factorisations": st["factorisations"],
            "dofs": prob.ndof, "timers": st["timers"], "stats": dict(prob.stats)}
-    print(f"\n== ({name}) {prob.ndof} dofs, order {prob.order}")
+    print(f"\n== ({name}) condition {CONDITION[0]}, {prob.ndof} dofs, order {prob.order}")
     print(f"   wall {wall:.1f} s (setup {setup:.1f} s), cpu {cpu:.1f} s")
     print(f"   steps {st['steps']} accepted, {st['rejected']} rejected, {st['cutbacks']} cut back;"
           f" Newton iterations {st['newton_iterations']}, factorisations {st['factorisations']}")
@@ -86,7 +101,7 @@ def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, L=10.0, target=TARGET_
     t0, c0 = time.perf_counter(), time.process_time()
     mesh = geometries.indentation_strip(L, H, maxh=0.3, fine_maxh=hf, fine_zone=(-2.0, 2.0),
                                         fine_depth=0.5)
-    prob = IndentationProblem(mesh, condition_e(), radius=R, thickness=H, order=order, jit=jit)
+    prob = IndentationProblem(mesh, model(), radius=R, thickness=H, order=order, jit=jit)
     setup = time.perf_counter() - t0
     hist = LoadHistory(np.array([0.0, ramp, tend]), np.array([0.0, 0.1 * H, 0.1 * H]))
     tr = stepper.integrate(prob, hist, control="displacement", rtol=rtol)
@@ -109,7 +124,7 @@ def sliding_problem(hf, order, cycles, *, L=25.0, stroke=4.0, speed=4.0, jit=Fal
     mesh = geometries.indentation_strip(L, H, maxh=0.3, fine_maxh=hf, fine_zone=(-zone, zone),
                                         fine_depth=0.5)
     path = reciprocating(stroke, speed, cycles, start=1.0)
-    prob = IndentationProblem(mesh, condition_e(), radius=R, thickness=H, order=order, path=path,
+    prob = IndentationProblem(mesh, model(), radius=R, thickness=H, order=order, path=path,
                               jit=jit)
     return prob, path
 
@@ -221,6 +236,13 @@ def main(argv=None):
     ap.add_argument("--tstop", type=float, default=None,
                     help="stop the slide (ii) at this time (s) and extrapolate")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--condition", choices=tuple(paper.CONDITIONS), default="E",
+                    help="the paper's model condition (A-E, Fig. 8); the targets refer to E, the "
+                         "others show what each effect costs")
+    ap.add_argument("--fibril-smoothing", type=float, default=0.0, metavar="W",
+                    help="smooth the fibrils' tension-only switch over a fibre strain W (option "
+                         "smoothing of the fibrils effect; 0: the paper's sharp law, which the "
+                         "targets refer to)")
     ap.add_argument("--cost", action="store_true",
                     help="only time the parts of one Newton iteration on the (ii) mesh and "
                          "print the cost floor of the 92 s slide")
@@ -229,6 +251,8 @@ def main(argv=None):
                          "set-up time is part of the wall time reported)")
     a = ap.parse_args(argv)
     ngs.SetNumThreads(a.threads)
+    CONDITION[0] = a.condition
+    FIBRIL_SMOOTHING[0] = a.fibril_smoothing
     hf = {k: a.hf or (0.3 if a.quick else v) for k, v in RESOLUTION.items()}
     if a.quick and a.rtol == 1e-3:
         a.rtol = 1e-2
@@ -236,8 +260,10 @@ def main(argv=None):
 
     def official(run):
         OFFICIAL[0] = (not a.quick and hf[run] == RESOLUTION[run] and a.order == 1
-                       and a.rtol == 1e-3)
-    print(f"bench_indenter: hf (i) {hf['i']} mm, (ii) {hf['ii']} mm, order {a.order}, rtol {a.rtol}, "
+                       and a.rtol == 1e-3 and a.condition == "E" and not a.fibril_smoothing)
+    smooth = f", fibril smoothing {a.fibril_smoothing:g}" if a.fibril_smoothing else ""
+    print(f"bench_indenter: condition {a.condition} ({paper.DESCRIPTIONS[a.condition]}){smooth}, "
+          f"hf (i) {hf['i']} mm, (ii) {hf['ii']} mm, order {a.order}, rtol {a.rtol}, "
           f"cycles {cycles}, threads {a.threads}, jit {a.jit}" + (" (quick)" if a.quick else ""))
     print(f"targets: (i) < {TARGET_I:.0f} s wall, (ii) < {TARGET_II:.0f} s wall for 23 cycles "
           f"(order 1, hf for 1 % accuracy: (i) {RESOLUTION['i']} mm, (ii) {RESOLUTION['ii']} mm)")

@@ -65,6 +65,41 @@ def test_undrained_plug_has_instantaneous_modulus_3mu_plus_K_over_2():
     assert modulus == pytest.approx(np.full_like(modulus, 3 * MU + K / 2), rel=1e-8)
 
 
+def test_smoothed_switch_matches_its_own_undrained_closed_form():
+    """With the option smoothing = w the tension part of the fibre strain is
+    s_w(e) = (e + sqrt(e^2 + w^2))/2 and a family's stress is K g(e), g = s_w s_w'.  In the
+    undrained plug (u_r = r eps/2: fibre strain eps/2 in the radial and hoop families, -eps in
+    the vertical one; the lateral surface traction-free) the force is
+    F/A = 3 mu eps + K [g(eps/2) - g(-eps)], exactly at every time (the FE space holds the
+    solution: round-off, as for the sharp law, where g(-eps) = 0 and F/(A eps) = 3 mu + K/2).
+    w = 2e-3 against fibre strains up to 1e-2 moves the modulus from 3 mu + K/2 by ~27 % at
+    the first steps (g'(0) = 1/2 on both sides of the switch), so the check sees the smoothing."""
+    import geometries
+    w = 2e-3
+    mesh = geometries.plug(A_R, H, maxh=H / 3)
+    model = Biphasic("small", [Fibrils(smoothing=w)], K=K)
+    pr = BiphasicProblem(mesh, model, Boundaries(fix_x="axis", fix_y="bottom", drained=""),
+                         order=1, axisymmetric=True, thickness=H)
+    tr = integrate(pr, ramp_hold(EPS * H, T0, 2.0), rtol=1e-3)
+    eps = tr.delta[1:] / H
+    def g(e):                                   # s_w(e) s_w'(e)
+        root = np.sqrt(e ** 2 + w ** 2)
+        return (e + root) / 2 * (1 + e / root) / 2
+
+    modulus = tr.force[1:] / (AREA * eps)
+    assert modulus == pytest.approx(3 * MU + K * (g(eps / 2) - g(-eps)) / eps, rel=1e-8)
+    sharp = 3 * MU + K / 2
+    assert np.max(np.abs(modulus / sharp - 1)) > 0.1      # the smoothing acts ...
+    assert abs(modulus[-1] / sharp - 1) < 0.005           # ... and fades for |e| >> w
+
+
+def test_smoothing_option_is_checked():
+    assert Fibrils().smoothing == 0.0
+    for bad in (-1e-3, float("nan"), 0.5, "wide"):
+        with pytest.raises(InputError, match="smoothing"):
+            Fibrils(smoothing=bad)
+
+
 def test_plane_strain_strip_matches_reference1d():
     # plane strain: only the x fibres act (the z/hoop family sees zero strain); independent
     # P1/P0 + exact-modal reference (400 elements) of ngcart.reference1d with Ef = K along x

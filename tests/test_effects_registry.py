@@ -86,6 +86,7 @@ def test_model_file_effects_options_and_round_trip(tmp_path):
         effects = ["depth_modulus", "strain_permeability", "fibrils"]
         [model.fibrils]
         directions = ["x", "hoop", [1, 1, 0]]
+        smoothing = 1e-2
         [parameters]
         E = "0.44 MPa"
         M = 38
@@ -95,9 +96,10 @@ def test_model_file_effects_options_and_round_trip(tmp_path):
     spec = load_model(path)
     assert spec.effects == ("depth_modulus", "strain_permeability", "fibrils")
     assert spec.parameters["K"] == pytest.approx(3.5) and spec.parameters["e0"] == 4.0
-    assert spec.options == {"fibrils": {"directions": ["x", "hoop", [1, 1, 0]]}}
+    assert spec.options == {"fibrils": {"directions": ["x", "hoop", [1, 1, 0]], "smoothing": 1e-2}}
     model = Biphasic.from_spec(spec)
     assert model.effects[2].directions == ("x", "hoop", [1, 1, 0])
+    assert model.effects[2].smoothing == 1e-2
     assert model.values["depth_s"] == 0.5
     back = load_model(write_model(spec, tmp_path / "sub" / "copy.toml"))
     assert (back.effects, back.parameters, back.options) == (spec.effects, spec.parameters, spec.options)
@@ -107,6 +109,8 @@ def test_model_file_effects_options_and_round_trip(tmp_path):
     ('[model]\neffects = ["fibrils"]\n[model.fibrils]\ndirections = ["diagonal"]\n',
      "unknown fibre direction 'diagonal'"),
     ('[model]\neffects = []\n[model.fibrils]\ndirections = ["x"]\n', "not in effects"),
+    ('[model]\neffects = ["fibrils"]\n[model.fibrils]\nsmoothing = -0.01\n',
+     "smoothing -0.01 is not a fibre strain"),
     ('[model]\neffects = ["fibrils"]\n[parameters]\nM = 3\n', "unknown parameter 'M'"),
     ('[model]\neffects = ["strain_permeabilty"]\n', "did you mean 'strain_permeability'"),
     ('[model]\nplugins = ["nothere.py"]\n', "plugin file 'nothere.py' not found"),

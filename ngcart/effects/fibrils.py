@@ -23,6 +23,18 @@ and the hoop direction, each with modulus K (this is the Soulhat et al. 1999 fib
 model: radial and hoop fibres with modulus E_f = K); in plane strain the same default reduces to
 the paper's two families.  A general vector, e.g. [1, 1, 0], is normalised.
 
+Smoothing (option ``smoothing`` = w, a fibre strain; default 0, the paper's sharp switch): the
+ramp <e>_+ is replaced by  s_w(e) = (e + sqrt(e^2 + w^2))/2  (C-infinity; s_w -> <e>_+ as
+w -> 0, |s_w - <e>_+| <= w/2, the fibre stress K s_w s_w' is K w/4 at e = 0 and within
+K w^2/(4 |e|) of the sharp law for |e| >> w).  It is a regularisation for Newton, not a
+physical parameter: the sharp switch makes Newton converge only linearly where many Gauss
+points sit near e = 0 (measured: the paper's indentation benchmark (i), condition E, hf 0.1 mm,
+2 s ramp + hold to 182 s: 1402 Newton iterations sharp, 699 with w = 1e-2, peak force
+-3.3e-4, force at 182 s -9.5e-4, fluid load support +1.3e-4/+8e-5 relative;
+w = 1e-3 gains only ~10 %; but the 0.5 N/mm slide, depth 5 % of the thickness, 1 s ramp + 3 s:
+1050 -> 966 iterations, depth +1.1 %).  Choose w well below the working fibre strains and
+compare with w = 0: at 0.1 % strain w = 1e-2 would halve the fibre stiffness.
+
 Checks (tests/test_effects_fibrils.py): unconfined compression of a plug matches the transversely
 isotropic closed form with E_f = K (instantaneous modulus 3 mu + K/2, equilibrium
 H_A - 2 lam^2/(2 lam + 2 mu + K)); in confined compression the lateral strain is zero and the
@@ -44,7 +56,7 @@ from __future__ import annotations
 
 import math
 
-from ngsolve import CF, IfPos
+from ngsolve import CF, IfPos, sqrt
 
 from ..errors import InputError
 from ..parameters import Param
@@ -80,12 +92,28 @@ def unit_direction(d) -> tuple[float, float, float]:
     return tuple(c / n for c in v)
 
 
+def _smoothing_width(w) -> float:
+    """The smoothing option as a float in [0, 0.1) (a fibre strain)."""
+    try:
+        w = float(w)
+    except (TypeError, ValueError):
+        raise InputError(f"smoothing must be a number (a fibre strain), got {w!r}",
+                         where="[model.fibrils] smoothing", fix="write e.g. smoothing = 1e-2") from None
+    if not math.isfinite(w) or not 0.0 <= w < 0.1:
+        raise InputError(f"smoothing {w!r} is not a fibre strain in [0, 0.1)",
+                         where="[model.fibrils] smoothing",
+                         fix="use 0 (the sharp switch) or a width well below the working fibre "
+                             "strains, e.g. 1e-2 for 10 % indentation")
+    return w
+
+
 @register
 class Fibrils(Effect):
     """Tension-only fibrils psi = K/2 sum_a <e_a>_+^2, e_a = a.eps.a or |F a| - 1 [paper Fig. 4, Table 1].
 
     K: fibre modulus (null 0); option directions (default x, y, hoop: horizontal = radial and
-    hoop in a plug, plus vertical).
+    hoop in a plug, plus vertical); option smoothing w (default 0: <e>_+ sharp; else
+    (e + sqrt(e^2 + w^2))/2, see the module docstring).
     """
 
     name = "fibrils"
@@ -95,22 +123,32 @@ class Fibrils(Effect):
     )
     linear = False
     options = {"directions": 'fibre directions: names ("x", "y", "hoop"/"z") or vectors; '
-                             'default ["x", "y", "hoop"]'}
+                             'default ["x", "y", "hoop"]',
+               "smoothing": "strain width w of the smoothed switch (e + sqrt(e^2 + w^2))/2; "
+                            "default 0 (the paper's sharp tension-only law)"}
 
-    def __init__(self, directions=DEFAULT_DIRECTIONS):
+    def __init__(self, directions=DEFAULT_DIRECTIONS, smoothing: float = 0.0):
         if isinstance(directions, str) or not len(directions):
             raise InputError(f"directions must be a non-empty list, got {directions!r}",
                              where="directions", fix='write directions = ["x", "y", "hoop"]')
         self.directions = tuple(directions)
         self.vectors = tuple(unit_direction(d) for d in self.directions)
+        self.smoothing = _smoothing_width(smoothing)
+
+    def tension(self, e):
+        """The tension part of the fibre strain: <e>_+, or s_w(e) when smoothed."""
+        w = self.smoothing
+        if w == 0.0:
+            return IfPos(e, e, 0)
+        return 0.5 * (e + sqrt(e * e + w * w))
 
     def energy(self, kin, ctx):
         K = ctx.P["K"]
         psi = 0
         for a in self.vectors:
-            e = kin.fibre_strain(CF(a))
-            psi = psi + IfPos(e, e, 0) ** 2
+            psi = psi + self.tension(kin.fibre_strain(CF(a))) ** 2
         return 0.5 * K * psi
 
     def __repr__(self):
-        return f"Fibrils(directions={list(self.directions)!r})"
+        extra = f", smoothing={self.smoothing!r}" if self.smoothing else ""
+        return f"Fibrils(directions={list(self.directions)!r}{extra})"

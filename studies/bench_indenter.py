@@ -63,6 +63,8 @@ OFFICIAL = [True]
 #: smoothing width (``--fibril-smoothing``; the targets refer to 0, the paper's sharp switch)
 CONDITION = ["E"]
 FIBRIL_SMOOTHING = [0.0]
+#: Newton tolerance of the runs (``--newton-tol``; the targets refer to the stepper's default)
+NEWTON_TOL = [stepper.NEWTON_TOL]
 
 
 def model():
@@ -104,7 +106,8 @@ def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, L=10.0, target=TARGET_
     prob = IndentationProblem(mesh, model(), radius=R, thickness=H, order=order, jit=jit)
     setup = time.perf_counter() - t0
     hist = LoadHistory(np.array([0.0, ramp, tend]), np.array([0.0, 0.1 * H, 0.1 * H]))
-    tr = stepper.integrate(prob, hist, control="displacement", rtol=rtol)
+    tr = stepper.integrate(prob, hist, control="displacement", rtol=rtol,
+                           newton_tol=NEWTON_TOL[0])
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     i = int(np.argmax(tr.force))
     iramp = int(np.argmin(np.abs(tr.time - ramp)))
@@ -190,7 +193,8 @@ def run_sliding(hf, order, rtol, cycles, load=0.5, L=25.0, stroke=4.0, speed=4.0
             last[0] = time.perf_counter()
             print(f"   ... t = {t:.3f}/{te:g} s, step {s}, wall {last[0] - t0:.0f} s, "
                   f"cpu {time.process_time() - c0:.0f} s", flush=True)
-    tr = stepper.integrate(prob, hist, control="force", rtol=rtol, progress=prog)
+    tr = stepper.integrate(prob, hist, control="force", rtol=rtol, progress=prog,
+                           newton_tol=NEWTON_TOL[0])
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     fls = tr.fluid_force / np.where(tr.force > 0, tr.force, 1.0)
     i1 = int(np.argmin(np.abs(tr.time - 1.0)))
@@ -243,6 +247,9 @@ def main(argv=None):
                     help="smooth the fibrils' tension-only switch over a fibre strain W (option "
                          "smoothing of the fibrils effect; 0: the paper's sharp law, which the "
                          "targets refer to)")
+    ap.add_argument("--newton-tol", type=float, default=stepper.NEWTON_TOL,
+                    help="Newton tolerance (scaled max-norm of the correction; default "
+                         f"{stepper.NEWTON_TOL:g}, which the targets refer to)")
     ap.add_argument("--cost", action="store_true",
                     help="only time the parts of one Newton iteration on the (ii) mesh and "
                          "print the cost floor of the 92 s slide")
@@ -253,6 +260,7 @@ def main(argv=None):
     ngs.SetNumThreads(a.threads)
     CONDITION[0] = a.condition
     FIBRIL_SMOOTHING[0] = a.fibril_smoothing
+    NEWTON_TOL[0] = a.newton_tol
     hf = {k: a.hf or (0.3 if a.quick else v) for k, v in RESOLUTION.items()}
     if a.quick and a.rtol == 1e-3:
         a.rtol = 1e-2
@@ -260,8 +268,10 @@ def main(argv=None):
 
     def official(run):
         OFFICIAL[0] = (not a.quick and hf[run] == RESOLUTION[run] and a.order == 1
-                       and a.rtol == 1e-3 and a.condition == "E" and not a.fibril_smoothing)
+                       and a.rtol == 1e-3 and a.condition == "E" and not a.fibril_smoothing
+                       and a.newton_tol == stepper.NEWTON_TOL)
     smooth = f", fibril smoothing {a.fibril_smoothing:g}" if a.fibril_smoothing else ""
+    smooth += f", Newton tol {a.newton_tol:g}" if a.newton_tol != stepper.NEWTON_TOL else ""
     print(f"bench_indenter: condition {a.condition} ({paper.DESCRIPTIONS[a.condition]}){smooth}, "
           f"hf (i) {hf['i']} mm, (ii) {hf['ii']} mm, order {a.order}, rtol {a.rtol}, "
           f"cycles {cycles}, threads {a.threads}, jit {a.jit}" + (" (quick)" if a.quick else ""))

@@ -43,6 +43,8 @@ KAPPA = {1: 0.5, 2: 0.25}
 #: sqrt(t) layer at drained surfaces, and the first (unestimated) backward-Euler step's error
 #: grows like sqrt(dt) (measured: 4e-4 s after a 2 s ramp gives 1.6e-3 of the peak, 3e-7 s 4e-5)
 RESTART_FRACTION = 1e-5
+#: Newton tolerance: every block's max-norm correction below it times the block's scale
+NEWTON_TOL = 1e-9
 #: weight of the pore-pressure field in the error estimate relative to the observable
 P_WEIGHT = 0.1
 #: smallest step tried, relative to the run's end time: a step that fails below it is hopeless
@@ -77,7 +79,7 @@ def _extrapolate(ts, xs, t):
 
 def integrate(problem, history, *, control: str = "displacement", rtol: float = 1e-4,
               order: int = 2, dt0: float | None = None, dt_max: float | None = None,
-              newton_tol: float = 1e-9, max_cutbacks: int = 8, scales: dict | None = None,
+              newton_tol: float = NEWTON_TOL, max_cutbacks: int = 8, scales: dict | None = None,
               progress=None, on_step=None, times=None, tangent=None, checkpoint=None,
               resume=None) -> Trajectory:
     """Integrate ``problem`` over ``history`` (a :class:`ngcart.protocol.LoadHistory`).

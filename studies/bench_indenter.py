@@ -59,21 +59,21 @@ RESOLUTION = {"i": 0.1, "ii": 0.3}
 OFFICIAL = [True]
 
 
-#: the model condition of the runs (``--condition``; the targets refer to E) and the fibrils'
-#: smoothing width (``--fibril-smoothing``; the targets refer to 0, the paper's sharp switch)
-CONDITION = ["E"]
-FIBRIL_SMOOTHING = [0.0]
-#: Newton tolerance of the runs (``--newton-tol``; the targets refer to the stepper's default)
-NEWTON_TOL = [stepper.NEWTON_TOL]
+#: the run settings the command line may change; the targets refer to these defaults: the
+#: model condition (``--condition``), the fibrils' smoothing width (``--fibril-smoothing``; 0 is
+#: the paper's sharp switch) and the Newton tolerance (``--newton-tol``)
+DEFAULTS = {"condition": "E", "fibril_smoothing": 0.0, "newton_tol": stepper.NEWTON_TOL}
+SETTINGS = dict(DEFAULTS)
 
 
 def model():
-    """The paper's model condition CONDITION[0] (ngcart.paper: A-E of Fig. 8, Table 1 values),
-    its fibrils smoothed by FIBRIL_SMOOTHING[0] (ngcart.effects.fibrils, option smoothing)."""
-    spec = paper.condition_spec(CONDITION[0])
-    if FIBRIL_SMOOTHING[0] and "fibrils" in spec.effects:
+    """The paper's model condition SETTINGS["condition"] (ngcart.paper: A-E of Fig. 8, Table 1
+    values), its fibrils smoothed by SETTINGS["fibril_smoothing"] (option smoothing)."""
+    spec = paper.condition_spec(SETTINGS["condition"])
+    w = SETTINGS["fibril_smoothing"]
+    if w and "fibrils" in spec.effects:
         options = dict(spec.options)
-        options["fibrils"] = {**options.get("fibrils", {}), "smoothing": FIBRIL_SMOOTHING[0]}
+        options["fibrils"] = {**options.get("fibrils", {}), "smoothing": w}
         spec = dataclasses.replace(spec, options=options)
     return Biphasic.from_spec(spec)
 
@@ -85,11 +85,11 @@ def _report(name, prob, tr, wall, cpu, setup, target, extra=""):
            "rejected": st["rejected"], "cutbacks": st["cutbacks"],
            "newton": st["newton_iterations"], "factorisations": st["factorisations"],
            "dofs": prob.ndof, "timers": st["timers"], "stats": dict(prob.stats)}
-    print(f"\n== ({name}) condition {CONDITION[0]}, {prob.ndof} dofs, order {prob.order}")
+    print(f"\n== ({name}) condition {SETTINGS['condition']}, {prob.ndof} dofs, order {prob.order}")
     print(f"   wall {wall:.1f} s (setup {setup:.1f} s), cpu {cpu:.1f} s")
     print(f"   steps {st['steps']} accepted, {st['rejected']} rejected, {st['cutbacks']} cut back;"
           f" Newton iterations {st['newton_iterations']}, factorisations {st['factorisations']}")
-    print(f"   timers (s): " + ", ".join(f"{k} {v:.2f}" for k, v in st["timers"].items())
+    print("   timers (s): " + ", ".join(f"{k} {v:.2f}" for k, v in st["timers"].items())
           + f"; device {dict(prob.stats)}")
     print("   " + extra)
     ok = wall < target
@@ -107,7 +107,7 @@ def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, L=10.0, target=TARGET_
     setup = time.perf_counter() - t0
     hist = LoadHistory(np.array([0.0, ramp, tend]), np.array([0.0, 0.1 * H, 0.1 * H]))
     tr = stepper.integrate(prob, hist, control="displacement", rtol=rtol,
-                           newton_tol=NEWTON_TOL[0])
+                           newton_tol=SETTINGS["newton_tol"])
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     i = int(np.argmax(tr.force))
     iramp = int(np.argmin(np.abs(tr.time - ramp)))
@@ -194,7 +194,7 @@ def run_sliding(hf, order, rtol, cycles, load=0.5, L=25.0, stroke=4.0, speed=4.0
             print(f"   ... t = {t:.3f}/{te:g} s, step {s}, wall {last[0] - t0:.0f} s, "
                   f"cpu {time.process_time() - c0:.0f} s", flush=True)
     tr = stepper.integrate(prob, hist, control="force", rtol=rtol, progress=prog,
-                           newton_tol=NEWTON_TOL[0])
+                           newton_tol=SETTINGS["newton_tol"])
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     fls = tr.fluid_force / np.where(tr.force > 0, tr.force, 1.0)
     i1 = int(np.argmin(np.abs(tr.time - 1.0)))
@@ -258,9 +258,8 @@ def main(argv=None):
                          "set-up time is part of the wall time reported)")
     a = ap.parse_args(argv)
     ngs.SetNumThreads(a.threads)
-    CONDITION[0] = a.condition
-    FIBRIL_SMOOTHING[0] = a.fibril_smoothing
-    NEWTON_TOL[0] = a.newton_tol
+    SETTINGS.update({k: getattr(a, k) for k in DEFAULTS})
+    changed = [k for k in DEFAULTS if k != "condition" and SETTINGS[k] != DEFAULTS[k]]
     hf = {k: a.hf or (0.3 if a.quick else v) for k, v in RESOLUTION.items()}
     if a.quick and a.rtol == 1e-3:
         a.rtol = 1e-2
@@ -268,11 +267,9 @@ def main(argv=None):
 
     def official(run):
         OFFICIAL[0] = (not a.quick and hf[run] == RESOLUTION[run] and a.order == 1
-                       and a.rtol == 1e-3 and a.condition == "E" and not a.fibril_smoothing
-                       and a.newton_tol == stepper.NEWTON_TOL)
-    smooth = f", fibril smoothing {a.fibril_smoothing:g}" if a.fibril_smoothing else ""
-    smooth += f", Newton tol {a.newton_tol:g}" if a.newton_tol != stepper.NEWTON_TOL else ""
-    print(f"bench_indenter: condition {a.condition} ({paper.DESCRIPTIONS[a.condition]}){smooth}, "
+                       and a.rtol == 1e-3 and SETTINGS == DEFAULTS)
+    extras = "".join(f", {k.replace('_', ' ')} {SETTINGS[k]:g}" for k in changed)
+    print(f"bench_indenter: condition {a.condition} ({paper.DESCRIPTIONS[a.condition]}){extras}, "
           f"hf (i) {hf['i']} mm, (ii) {hf['ii']} mm, order {a.order}, rtol {a.rtol}, "
           f"cycles {cycles}, threads {a.threads}, jit {a.jit}" + (" (quick)" if a.quick else ""))
     print(f"targets: (i) < {TARGET_I:.0f} s wall, (ii) < {TARGET_II:.0f} s wall for 23 cycles "

@@ -82,6 +82,7 @@ def test_smoothed_switch_matches_its_own_undrained_closed_form():
                          order=1, axisymmetric=True, thickness=H)
     tr = integrate(pr, ramp_hold(EPS * H, T0, 2.0), rtol=1e-3)
     eps = tr.delta[1:] / H
+
     def g(e):                                   # s_w(e) s_w'(e)
         root = np.sqrt(e ** 2 + w ** 2)
         return (e + root) / 2 * (1 + e / root) / 2

@@ -254,7 +254,8 @@ def main(argv=None):
                     help="only time the parts of one Newton iteration on the (ii) mesh and "
                          "print the cost floor of the 92 s slide")
     ap.add_argument("--jit", action="store_true",
-                    help="compile the integrands to machine code (~12 s of compiler time each; "
+                    help="compile the integrands to machine code (3.5-5 s of compiler time each "
+                         "with ngcart's precompiled header, built once per machine in ~14 s; "
                          "set-up time is part of the wall time reported)")
     a = ap.parse_args(argv)
     ngs.SetNumThreads(a.threads)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from ngsolve import L2, GridFunction, InnerProduct, Parameter, Variation, dx, y
 
 from ..kinematics import kinematics, measure, scalar_gradient
+from .jit_toolchain import compiler_on_path
 
 
 @dataclass
@@ -77,9 +78,10 @@ class IntegrandCompiler:
     with ``jit``, to machine code (NGSolve's code generator and the system C++ compiler).
 
     Machine code makes residual and tangent assembly 2.5-3x faster (measured: sliding,
-    condition E, 2721 dofs, 3 s: stepping 89.6 s -> 44.3 s) but costs ~12 s of compiler time per
-    integrand, so it pays for runs of minutes, not for the test suite.  Only ``heavy``
-    integrands (the energy, Darcy,
+    condition E, 2721 dofs, 3 s: stepping 89.6 s -> 44.3 s) but costs 3.5-5 s of compiler time
+    per integrand through the precompiled header of :mod:`ngcart.solver.jit_toolchain`
+    (9-10.5 s without it; the header itself is built once per machine, ~14 s), so it pays for
+    runs of a minute or more.  Only ``heavy`` integrands (the energy, Darcy,
     effect and contact terms) are compiled to machine code; the same CoefficientFunction asked
     for twice (the full form and the parts of a split Jacobian) is compiled once.  Without a
     working compiler it warns and falls back to ``Compile()``.
@@ -97,7 +99,8 @@ class IntegrandCompiler:
         out = None
         if self.jit and heavy:
             try:
-                out = cf.Compile(realcompile=True, wait=True)
+                with compiler_on_path():
+                    out = cf.Compile(realcompile=True, wait=True)
                 self.machine_code += 1
             except Exception as e:      # no C++ compiler or headers: NGSolve raises
                 warnings.warn(f"jit: compiling an integrand to machine code failed ({e}); "

@@ -8,7 +8,10 @@ Both with "condition E" (ngcart.paper): finite strain + depth_modulus + strain_p
 fibrils (directions x, y), E = 0.44 MPa, nu = 0.125, k0 = 0.02943 mm^4/(N s), M = 38, K = 3.5 MPa,
 seepage 1 mm^3/(N s),
 at the resolution of 1 % accuracy found by studies/convergence_indentation.py (RESOLUTION:
-hf 0.1 mm under the indenter for (i), 0.3 mm along the sliding path for (ii), order 1).
+hf 0.1 mm under the indenter for (i), 0.3 mm along the sliding path for (ii), order 1), on the
+meshes that study verified: the experiments of ngcart.paper built by ngcart.setups.build_problem,
+as every study builds them (until 2026-12-17 the bench meshed its own strips, finer away from
+the indenter: 4277 and 5065 dofs instead of 3476 and 2721).
 
     python studies/bench_indenter.py              # the full benchmark (order 1; hf 0.1 / 0.3 mm)
     python studies/bench_indenter.py --quick      # coarse mesh, short runs (< 60 s)
@@ -41,17 +44,14 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np
 import ngsolve as ngs
 
-import geometries
 from ngcart import paper
 from ngcart.model import Biphasic
-from ngcart.protocol import LoadHistory
-from ngcart.slide import reciprocating
+from ngcart.setups import MeshOptions, build_problem
 from ngcart.solver import stepper
-from ngcart.solver.indentation import IndentationProblem
 
 TARGET_I = 30.0       # s wall, stationary run
 TARGET_II = 600.0     # s wall, 23-cycle slide
-R, H = 5.0, 1.5
+H = paper.THICKNESS
 #: the resolution of 1 % accuracy (studies/convergence_indentation.py, README): the stationary
 #: peak force and W_p/W need hf 0.1 mm, the sliding W_p/W hf 0.3 mm (order 1, rtol 1e-3)
 RESOLUTION = {"i": 0.1, "ii": 0.3}
@@ -99,13 +99,20 @@ def _report(name, prob, tr, wall, cpu, setup, target, extra=""):
     return out, fls
 
 
-def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, L=10.0, target=TARGET_I, jit=False):
+def stationary_problem(hf, order, *, ramp=2.0, tend=182.0, jit=False):
+    """(problem, history) of (i): the strip, mesh and load of ``paper.speeds_experiment`` built
+    by ``ngcart.setups.build_problem`` -- the construction studies/convergence_indentation.py
+    verified (its hf 0.1 level is this mesh)."""
+    exp = paper.speeds_experiment(ramps=(ramp,), hold_to=tend)
+    prob = build_problem(exp.specimen, exp.test, model(), MeshOptions(maxh=hf, order=order),
+                         runs=exp.runs, jit=jit)
+    return prob, exp.runs[0].history
+
+
+def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, target=TARGET_I, jit=False):
     t0, c0 = time.perf_counter(), time.process_time()
-    mesh = geometries.indentation_strip(L, H, maxh=0.3, fine_maxh=hf, fine_zone=(-2.0, 2.0),
-                                        fine_depth=0.5)
-    prob = IndentationProblem(mesh, model(), radius=R, thickness=H, order=order, jit=jit)
+    prob, hist = stationary_problem(hf, order, ramp=ramp, tend=tend, jit=jit)
     setup = time.perf_counter() - t0
-    hist = LoadHistory(np.array([0.0, ramp, tend]), np.array([0.0, 0.1 * H, 0.1 * H]))
     tr = stepper.integrate(prob, hist, control="displacement", rtol=rtol,
                            newton_tol=SETTINGS["newton_tol"])
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -121,23 +128,29 @@ def run_stationary(hf, order, rtol, tend=182.0, ramp=2.0, L=10.0, target=TARGET_
     return out
 
 
-def sliding_problem(hf, order, cycles, *, L=25.0, stroke=4.0, speed=4.0, jit=False):
-    """(problem, path) of (ii): the strip refined along the whole sliding path."""
-    zone = stroke + 3.2
-    mesh = geometries.indentation_strip(L, H, maxh=0.3, fine_maxh=hf, fine_zone=(-zone, zone),
-                                        fine_depth=0.5)
-    path = reciprocating(stroke, speed, cycles, start=1.0)
-    prob = IndentationProblem(mesh, model(), radius=R, thickness=H, order=order, path=path,
-                              jit=jit)
-    return prob, path
+def sliding_problem(hf, order, cycles, *, tstop=None, jit=False):
+    """(problem, history, full end time) of (ii): ``paper.sliding_experiment`` (25 mm strip,
+    0.5 N/mm, +-4 mm at 4 mm/s) built by ``ngcart.setups.build_problem``, refined along the whole
+    sliding path -- the construction studies/sliding_load_support.py runs and
+    studies/convergence_indentation.py verified (its hf 0.3 level is this mesh).  ``tstop``:
+    end the load history there (before the slide's end)."""
+    exp = paper.sliding_experiment(True, cycles=cycles)
+    t_full = float(exp.runs[0].history.t_end)
+    if tstop is not None and tstop < t_full:
+        exp = paper.sliding_experiment(True, cycles=cycles, t_end=tstop)
+    run = exp.runs[0]
+    prob = build_problem(exp.specimen, exp.test, model(), MeshOptions(maxh=hf, order=order),
+                         runs=exp.runs, jit=jit)
+    prob.configure_run(run)
+    return prob, run.history, t_full
 
 
-def run_cost(hf, order, jit=False, speed=4.0, slide_time=92.0, repeat=3):
+def run_cost(hf, order, jit=False, speed=paper.SLIDING_SPEED, slide_time=92.0, repeat=3):
     """The cost floor of (ii): the parts of one Newton iteration on the sliding mesh (best of
     ``repeat``) times the steps the slide limit h_c/v demands.  The state is a small uniform
     compression (no contact; displacement-control dofs): the timings depend on the mesh and
     the forms, not on the state."""
-    prob, _ = sliding_problem(hf, order, 1, speed=speed, jit=jit)
+    prob, _, _ = sliding_problem(hf, order, 1, jit=jit)
     free = prob.free_dofs(False)
     prob.gf.components[0].Set(ngs.CF((0.0004 * ngs.x, -0.02 * ngs.y / H)))
     res, du = prob.gf.vec.CreateVector(), prob.gf.vec.CreateVector()
@@ -174,14 +187,13 @@ def run_cost(hf, order, jit=False, speed=4.0, slide_time=92.0, repeat=3):
     return {"dofs": prob.ndof, "timers_s": t, "steps": steps, "floor_s": steps * one}
 
 
-def run_sliding(hf, order, rtol, cycles, load=0.5, L=25.0, stroke=4.0, speed=4.0,
-                target=TARGET_II, progress=True, tstop=None, jit=False):
+def run_sliding(hf, order, rtol, cycles, speed=paper.SLIDING_SPEED, target=TARGET_II,
+                progress=True, tstop=None, jit=False):
     t0, c0 = time.perf_counter(), time.process_time()
-    prob, path = sliding_problem(hf, order, cycles, L=L, stroke=stroke, speed=speed, jit=jit)
+    prob, hist, T_full = sliding_problem(hf, order, cycles, tstop=tstop, jit=jit)
     setup = time.perf_counter() - t0
-    T_full = float(path.times[-1])
-    T = min(T_full, tstop) if tstop else T_full      # stop early (then extrapolate)
-    hist = LoadHistory(np.array([0.0, 1.0, T]), np.array([0.0, load, load]))
+    T = float(hist.t_end)                 # < T_full when stopped early: then extrapolated
+    load = float(np.max(hist.values))
     last = [time.perf_counter()]
 
     at_ramp_end = [None]

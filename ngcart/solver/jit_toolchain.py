@@ -34,6 +34,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -47,6 +48,7 @@ _state: dict = {}
 
 
 def enabled() -> bool:
+    """False when ``NGCART_JIT_PCH`` is 0/false/no/off."""
     return os.environ.get("NGCART_JIT_PCH", "1").strip().lower() not in ("0", "false", "no", "off")
 
 
@@ -166,7 +168,6 @@ STALE_DAYS = 30
 
 
 def _prune(root: Path, keep: Path):
-    import time
     for other in root.iterdir():
         stamp = other / "ngscxx"
         if other == keep or not other.is_dir() or not stamp.exists():

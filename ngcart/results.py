@@ -38,10 +38,11 @@ class RunResult:
                              f"({self.time.size}, {self.displacement.size}, {self.force.size})")
 
 
-def write_atomic(path, data: str | bytes) -> Path:
+def write_atomic(path, data: str | bytes, mode: int | None = None) -> Path:
     """Write ``data`` to ``path`` via a temp file in the same folder and os.replace (never half-written).
 
-    Missing parent folders are created."""
+    Missing parent folders are created.  ``mode``: the file's permission bits (set before the
+    replace, e.g. 0o755 for a script); default 0o666 minus the umask."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -50,9 +51,11 @@ def write_atomic(path, data: str | bytes) -> Path:
             f.write(data.encode("utf-8") if isinstance(data, str) else data)
             f.flush()
             os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
+        if mode is None:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -38,6 +38,8 @@ import time
 import warnings
 from pathlib import Path
 
+from ..results import write_atomic
+
 #: the headers NGSolve's generated code includes (first lines of every code_*.cpp)
 HEADERS = ("coefficient.hpp", "symbolicintegrator.hpp")
 PCH_NAME = "ngcart_pch.hpp"
@@ -94,13 +96,6 @@ def capture_flags(script: str, env_path: str | None = None) -> tuple[str, list[s
     return compiler, args[:-1]
 
 
-def _write_atomic(path: Path, text: str, mode: int = 0o644):
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    tmp.chmod(mode)
-    os.replace(tmp, path)
-
-
 def _wrapper(compiler: str, flags: list[str], extra: list[str]) -> str:
     words = " ".join(shlex.quote(w) for w in [compiler, *flags, *extra])
     return f"#!/bin/sh\n# written by ngcart.solver.jit_toolchain\nexec {words} \"$@\"\n"
@@ -144,8 +139,7 @@ def _captured(scripts: dict) -> tuple:
     cxx, ld = capture_flags(scripts["ngscxx"]), capture_flags(scripts["ngsld"])
     if cxx is None or ld is None:
         raise RuntimeError("could not read the compiler flags from NGSolve's scripts")
-    memo.parent.mkdir(parents=True, exist_ok=True)
-    _write_atomic(memo, json.dumps([cxx, ld]))
+    write_atomic(memo, json.dumps([cxx, ld]))
     return cxx, ld
 
 
@@ -189,7 +183,7 @@ def _build() -> Path | None:
     header = out / PCH_NAME
     pch = out / (PCH_NAME + ".gch")
     if not pch.exists():
-        _write_atomic(header, "".join(f"#include <{h}>\n" for h in HEADERS))
+        write_atomic(header, "".join(f"#include <{h}>\n" for h in HEADERS))
         tmp = out / f".{PCH_NAME}.{os.getpid()}.gch"
         run = subprocess.run([cxx[0], *cxx[1], "-x", "c++-header", str(header), "-o", str(tmp)],
                              capture_output=True, text=True, timeout=600)
@@ -198,8 +192,8 @@ def _build() -> Path | None:
             raise RuntimeError(f"building the precompiled header failed: {run.stderr[-500:]}")
         os.replace(tmp, pch)
         _prune(out.parent, keep=out)
-    _write_atomic(out / "ngscxx", _wrapper(cxx[0], cxx[1], ["-include", str(header)]), 0o755)
-    _write_atomic(out / "ngsld", _wrapper(ld[0], ld[1], []), 0o755)
+    write_atomic(out / "ngscxx", _wrapper(cxx[0], cxx[1], ["-include", str(header)]), 0o755)
+    write_atomic(out / "ngsld", _wrapper(ld[0], ld[1], []), 0o755)
     return out
 
 

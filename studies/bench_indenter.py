@@ -8,12 +8,14 @@ Both with "condition E" (ngcart.paper): finite strain + depth_modulus + strain_p
 fibrils (directions x, y), E = 0.44 MPa, nu = 0.125, k0 = 0.02943 mm^4/(N s), M = 38, K = 3.5 MPa,
 seepage 1 mm^3/(N s),
 at the resolution of 1 % accuracy found by studies/convergence_indentation.py (RESOLUTION:
-hf 0.1 mm under the indenter for (i), 0.3 mm along the sliding path for (ii), order 1), on the
+hf 0.1 mm under the indenter and rtol 3e-3 for (i), hf 0.3 mm along the sliding path and rtol
+1e-3 for (ii), order 1; until 2026-12-17 (i) ran at rtol 1e-3, the sweeps' base point), on the
 meshes that study verified: the experiments of ngcart.paper built by ngcart.setups.build_problem,
 as every study builds them (until 2026-12-17 the bench meshed its own strips, finer away from
 the indenter: 4277 and 5065 dofs instead of 3476 and 2721).
 
     python studies/bench_indenter.py              # the full benchmark (order 1; hf 0.1 / 0.3 mm)
+    python studies/bench_indenter.py --only i --jit --threads 2 --rtol 1e-3   # (i) 3x finer in time
     python studies/bench_indenter.py --quick      # coarse mesh, short runs (< 60 s)
     python studies/bench_indenter.py --only ii --tstop 3   # the slide to t = 3 s, extrapolated
     python studies/bench_indenter.py --only i --hf 0.05 --order 1 --rtol 1e-3
@@ -53,9 +55,14 @@ TARGET_I = 30.0       # s wall, stationary run
 TARGET_II = 600.0     # s wall, 23-cycle slide
 H = paper.THICKNESS
 #: the resolution of 1 % accuracy (studies/convergence_indentation.py, README): the stationary
-#: peak force and W_p/W need hf 0.1 mm, the sliding W_p/W hf 0.3 mm (order 1, rtol 1e-3)
-RESOLUTION = {"i": 0.1, "ii": 0.3}
-#: True when the run uses the settings the targets refer to (RESOLUTION, order 1, rtol 1e-3)
+#: peak force and W_p/W need hf 0.1 mm, the sliding W_p/W hf 0.3 mm (order 1).  In time the
+#: stationary run needs rtol 3e-3: its rtol sweep keeps the peak force and W_p/W within 0.22 %
+#: down to rtol 1e-2 and puts the relaxed force's 1 % at rtol 5.6e-3 (Richardson), and on the
+#: full 182 s run every reported output at rtol 3e-3 is within 0.3 % of rtol 3e-4 (README).
+#: The slide keeps rtol 1e-3: its steps are set by the slide limit (rtol 1e-2...1e-3 moved every
+#: value by <= 0.12 %, 201-229 steps).
+RESOLUTION = {"i": {"hf": 0.1, "rtol": 3e-3}, "ii": {"hf": 0.3, "rtol": 1e-3}}
+#: True when the run uses the settings the targets refer to (RESOLUTION, order 1)
 OFFICIAL = [True]
 
 
@@ -247,7 +254,9 @@ def main(argv=None):
     ap.add_argument("--hf", type=float, default=None, help="element size under the indenter (mm)")
     ap.add_argument("--order", type=int, default=1)
     ap.add_argument("--cycles", type=int, default=None)
-    ap.add_argument("--rtol", type=float, default=1e-3, help="time-step tolerance (quick: 1e-2)")
+    ap.add_argument("--rtol", type=float, default=None,
+                    help="time-step tolerance (default: the 1 %% resolution, (i) 3e-3, (ii) 1e-3; "
+                         "quick: 1e-2)")
     ap.add_argument("--only", choices=("i", "ii"), default=None)
     ap.add_argument("--tstop", type=float, default=None,
                     help="stop the slide (ii) at this time (s) and extrapolate")
@@ -266,27 +275,29 @@ def main(argv=None):
                     help="only time the parts of one Newton iteration on the (ii) mesh and "
                          "print the cost floor of the 92 s slide")
     ap.add_argument("--jit", action="store_true",
-                    help="compile the integrands to machine code (3.5-5 s of compiler time each "
+                    help="compile the integrands to machine code (~3 s of compiler time each "
                          "with ngcart's precompiled header, built once per machine in ~14 s; "
+                         "an integrand compiled before comes from the object cache in ~0.5 s; "
                          "set-up time is part of the wall time reported)")
     a = ap.parse_args(argv)
     ngs.SetNumThreads(a.threads)
     SETTINGS.update({k: getattr(a, k) for k in DEFAULTS})
     changed = [k for k in DEFAULTS if k != "condition" and SETTINGS[k] != DEFAULTS[k]]
-    hf = {k: a.hf or (0.3 if a.quick else v) for k, v in RESOLUTION.items()}
-    if a.quick and a.rtol == 1e-3:
-        a.rtol = 1e-2
+    hf = {k: a.hf or (0.3 if a.quick else v["hf"]) for k, v in RESOLUTION.items()}
+    rtol = {k: a.rtol or (1e-2 if a.quick else v["rtol"]) for k, v in RESOLUTION.items()}
     cycles = a.cycles or (1 if a.quick else 23)
 
     def official(run):
-        OFFICIAL[0] = (not a.quick and hf[run] == RESOLUTION[run] and a.order == 1
-                       and a.rtol == 1e-3 and SETTINGS == DEFAULTS)
+        OFFICIAL[0] = (not a.quick and hf[run] == RESOLUTION[run]["hf"] and a.order == 1
+                       and rtol[run] == RESOLUTION[run]["rtol"] and SETTINGS == DEFAULTS)
     extras = "".join(f", {k.replace('_', ' ')} {SETTINGS[k]:g}" for k in changed)
     print(f"bench_indenter: condition {a.condition} ({paper.DESCRIPTIONS[a.condition]}){extras}, "
-          f"hf (i) {hf['i']} mm, (ii) {hf['ii']} mm, order {a.order}, rtol {a.rtol}, "
+          f"hf (i) {hf['i']} mm, (ii) {hf['ii']} mm, order {a.order}, rtol (i) {rtol['i']:g}, "
+          f"(ii) {rtol['ii']:g}, "
           f"cycles {cycles}, threads {a.threads}, jit {a.jit}" + (" (quick)" if a.quick else ""))
     print(f"targets: (i) < {TARGET_I:.0f} s wall, (ii) < {TARGET_II:.0f} s wall for 23 cycles "
-          f"(order 1, hf for 1 % accuracy: (i) {RESOLUTION['i']} mm, (ii) {RESOLUTION['ii']} mm)")
+          "(order 1, the resolution of 1 % accuracy: " + ", ".join(
+              f"({k}) hf {v['hf']} mm, rtol {v['rtol']:g}" for k, v in RESOLUTION.items()) + ")")
     res = {}
     if a.cost:
         with ngs.TaskManager() if a.threads > 1 else _null():
@@ -295,11 +306,11 @@ def main(argv=None):
     with ngs.TaskManager() if a.threads > 1 else _null():
         if a.only in (None, "i"):
             official("i")
-            res["i"] = run_stationary(hf["i"], a.order, a.rtol,
+            res["i"] = run_stationary(hf["i"], a.order, rtol["i"],
                                       tend=2.5 if a.quick else 182.0, jit=a.jit)
         if a.only in (None, "ii"):
             official("ii")
-            res["ii"] = run_sliding(hf["ii"], a.order, a.rtol, cycles,
+            res["ii"] = run_sliding(hf["ii"], a.order, rtol["ii"], cycles,
                                     tstop=a.tstop or (1.05 if a.quick else None), jit=a.jit)
     print("\nsummary:")
     for k, r in res.items():

@@ -214,8 +214,8 @@ def main(argv=None) -> int:
     ap.add_argument("--base-hf", type=float, default=None, dest="base_hf",
                     help="hf (mm) of the order and rtol sweeps (default 0.1; e.g. coarser for sliding)")
     ap.add_argument("--jit", action="store_true",
-                    help="machine-code integrands (~12-15 s of compiler per run with the "
-                         "precompiled header; same results)")
+                    help="machine-code integrands (~10 s of compiler for a new model with "
+                         "the precompiled header, ~2 s from the object cache; same results)")
     ap.add_argument("--out", type=Path, default=ROOT / "studies" / "output" / "convergence_indentation")
     args = ap.parse_args(argv)
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]

@@ -431,8 +431,9 @@ def parse_args(argv):
     ap.add_argument("--quick", action="store_true", help="coarse mesh, loose tolerance, 1 cycle")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
     ap.add_argument("--jit", action="store_true",
-                    help="compile the integrands to machine code: ~12-15 s of compiler time per "
-                         "run (precompiled header), then about 2x faster (use for the 92 s runs)")
+                    help="compile the integrands to machine code: ~10 s of compiler time for a "
+                         "new model (precompiled header), ~2 s once compiled (object cache), "
+                         "then about 2x faster (use for the 92 s runs)")
     args = ap.parse_args(argv)
     base = QUICK if args.quick else DEFAULTS
     settings = {k: (getattr(args, k) if getattr(args, k) is not None else base[k])

@@ -78,10 +78,10 @@ class IntegrandCompiler:
     with ``jit``, to machine code (NGSolve's code generator and the system C++ compiler).
 
     Machine code makes residual and tangent assembly 2.5-3x faster (measured: sliding,
-    condition E, 2721 dofs, 3 s: stepping 89.6 s -> 44.3 s) but costs 3.5-5 s of compiler time
-    per integrand through the precompiled header of :mod:`ngcart.solver.jit_toolchain`
-    (9-10.5 s without it; the header itself is built once per machine, ~14 s), so it pays for
-    runs of a minute or more.  Only ``heavy`` integrands (the energy, Darcy,
+    condition E, 2721 dofs, 3 s: stepping 89.6 s -> 44.3 s) but costs ~3 s of compiler time
+    per new integrand through the precompiled header of :mod:`ngcart.solver.jit_toolchain`
+    (9-10.5 s without it; the header itself is built once per machine, ~14 s); an integrand
+    compiled before, in any process, comes from its object cache in ~0.5 s.  Only ``heavy`` integrands (the energy, Darcy,
     effect and contact terms) are compiled to machine code; the same CoefficientFunction asked
     for twice (the full form and the parts of a split Jacobian) is compiled once.  Without a
     working compiler it warns and falls back to ``Compile()``.

@@ -11,15 +11,19 @@ starts python3 twice (~1 s) to find its flags.
 headers (``-x c++-header``: ~14 s, ~220 MB under the user cache directory, see
 :func:`cache_dir`) and writes wrapper ``ngscxx``/``ngsld`` scripts beside it that call the
 compiler directly, with the flags the real scripts use (captured once by running them with a
-stand-in compiler) and ``-include`` of the header.  :func:`compiler_on_path` puts them in front
-of PATH while NGSolve compiles.  With them the energy integrand compiles in ~5 s.
+stand-in compiler); the ``ngscxx`` wrapper (:mod:`ngcart.solver.jit_cc`) adds ``-include`` of
+the header only to files that need it and keeps compiled objects in a cache, so an integrand
+compiled before (in any process) is copied, not compiled.  :func:`compiler_on_path` puts them
+in front of PATH while NGSolve compiles.  Measured (bench_indenter (i) set-up, three
+integrands): 29 s with NGSolve's scripts, 9.9 s compiled through the header, 1.8 s from the
+object cache.
 
 GCC uses the precompiled header only if it was built with the same flags and compiler (it does
 not compare the headers' contents), so the cache key hashes the flags, the compiler's version,
 NGSolve's version and the headers' count and newest modification time; a header GCC finds
 unusable is skipped silently in favour of the text headers (slow but correct).  A cached
 toolchain unused for STALE_DAYS is removed when another is built.  Set ``NGCART_JIT_PCH=0`` to
-use NGSolve's scripts unchanged.  Anything that prevents the set-up (no ``ngscxx`` on PATH, a script that does not call ``c++``/``g++``
+use NGSolve's scripts unchanged, ``NGCART_JIT_CACHE=0`` to compile every time.  Anything that prevents the set-up (no ``ngscxx`` on PATH, a script that does not call ``c++``/``g++``
 through PATH, a failing compiler) returns None with a warning and compiling proceeds as
 NGSolve does it.
 """
@@ -39,9 +43,9 @@ import warnings
 from pathlib import Path
 
 from ..results import write_atomic
+from . import jit_cc
+from .jit_cc import HEADERS     # the headers NGSolve's generated code includes
 
-#: the headers NGSolve's generated code includes (first lines of every code_*.cpp)
-HEADERS = ("coefficient.hpp", "symbolicintegrator.hpp")
 PCH_NAME = "ngcart_pch.hpp"
 #: compiler names the NGSolve scripts call through PATH (the stand-in answers to these)
 COMPILER_NAMES = ("c++", "g++")
@@ -96,8 +100,8 @@ def capture_flags(script: str, env_path: str | None = None) -> tuple[str, list[s
     return compiler, args[:-1]
 
 
-def _wrapper(compiler: str, flags: list[str], extra: list[str]) -> str:
-    words = " ".join(shlex.quote(w) for w in [compiler, *flags, *extra])
+def _wrapper(compiler: str, flags: list[str]) -> str:
+    words = " ".join(shlex.quote(w) for w in [compiler, *flags])
     return f"#!/bin/sh\n# written by ngcart.solver.jit_toolchain\nexec {words} \"$@\"\n"
 
 
@@ -159,6 +163,9 @@ def _headers_stamp(flags: list[str]) -> tuple:
 #: a cached toolchain not used for this long (its wrappers are rewritten at every use) is
 #: removed when another one is built (an NGSolve upgrade leaves a ~220 MB header behind)
 STALE_DAYS = 30
+#: size of the object cache of compiled integrands (see :mod:`ngcart.solver.jit_cc`); an
+#: indenter integrand's object is ~0.1-1 MB
+OBJECT_CACHE_BYTES = 500e6
 
 
 def _prune(root: Path, keep: Path):
@@ -192,8 +199,16 @@ def _build() -> Path | None:
             raise RuntimeError(f"building the precompiled header failed: {run.stderr[-500:]}")
         os.replace(tmp, pch)
         _prune(out.parent, keep=out)
-    write_atomic(out / "ngscxx", _wrapper(cxx[0], cxx[1], ["-include", str(header)]), 0o755)
-    write_atomic(out / "ngsld", _wrapper(ld[0], ld[1], []), 0o755)
+    config = {"compiler": cxx[0], "flags": cxx[1], "header": str(header), "key": key,
+              "objects": str(out / "objects"), "max_bytes": OBJECT_CACHE_BYTES,
+              "objcopy": shutil.which("objcopy"),
+              "stale_days": STALE_DAYS}
+    write_atomic(out / "config.json", json.dumps(config, indent=1))
+    cc = " ".join(shlex.quote(w) for w in (sys.executable, "-I", "-S", jit_cc.__file__,
+                                           str(out / "config.json")))
+    write_atomic(out / "ngscxx", f"#!/bin/sh\n# written by ngcart.solver.jit_toolchain\n"
+                                 f"exec {cc} \"$@\"\n", 0o755)
+    write_atomic(out / "ngsld", _wrapper(ld[0], ld[1]), 0o755)
     return out
 
 

@@ -1,0 +1,182 @@
+"""The ``ngscxx`` wrapper of :mod:`ngcart.solver.jit_toolchain`: compile one generated file,
+with the precompiled header where it is needed and through a cache of object files.
+
+NGSolve's code generator writes two files per compiled CoefficientFunction: ``code_0.cpp``, the
+evaluation code (it includes ``<coefficient.hpp>``; no addresses: the same integrand gives the
+same text in every process), and ``code_1.cpp``, a few ``void *`` definitions with this
+process's addresses (no includes).  So
+
+* a file that includes none of :data:`HEADERS` is compiled without ``-include`` of the
+  precompiled header (loading the ~220 MB header cost 1.4 s for the pointer file; 0.03 s
+  without);
+* an object is stored under ``objects/<sha256>.o`` of the toolchain directory, keyed by the
+  toolchain's key, the arguments (file names removed) and the source text with its pointer
+  names renumbered from 0 (NGSolve numbers them with a process-wide counter, so the same
+  integrand compiled later in a process reads ``compiled_code_pointer6..11`` instead of
+  ``0..5``); a later compile of the same text copies the object instead of compiling, renaming
+  its pointer symbols to the current ones with ``objcopy --redefine-sym`` where they differ (the
+  names it was compiled with are kept beside it in ``<sha256>.json``).  The pointer file is
+  never cached (its text changes with the addresses).  The cache keeps the most recently used
+  objects up to ``max_bytes`` and drops objects unused for ``stale_days``.
+  ``NGCART_JIT_CACHE=0`` in the environment turns it off.
+
+Run as ``python -I -S jit_cc.py CONFIG.json ARGS...`` (standard library only: it starts in
+~20 ms); CONFIG holds the compiler, its flags, the header, the cache directory and limits.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HEADERS = ("coefficient.hpp", "symbolicintegrator.hpp")
+SOURCE_SUFFIXES = (".cpp", ".cc", ".cxx", ".C")
+POINTER = re.compile(r"\bcompiled_code_pointer(\d+)\b")
+
+
+def pointer_names(text: str) -> list[str]:
+    """The distinct ``compiled_code_pointerN`` names of ``text``, by increasing N."""
+    return [f"compiled_code_pointer{n}" for n in sorted({int(m) for m in POINTER.findall(text)})]
+
+
+def canonical(text: str) -> str:
+    """``text`` with its pointer names renumbered 0, 1, ... in the order of their numbers."""
+    index = {name: i for i, name in enumerate(pointer_names(text))}
+    return POINTER.sub(lambda m: f"compiled_code_pointer{index[m.group(0)]}", text)
+
+
+def needs_header(text: str) -> bool:
+    """True when the source includes one of NGSolve's headers that the precompiled header
+    provides (``#include<coefficient.hpp>``, with or without blanks or quotes)."""
+    for line in text.splitlines():
+        s = line.strip()
+        if s.startswith("#") and "include" in s and any(h in s for h in HEADERS):
+            return True
+    return False
+
+
+def split_args(args: list[str]):
+    """(source, output, other args) of a single-file ``-c SRC -o OUT`` compile, else None."""
+    if "-c" not in args or "-o" not in args:
+        return None
+    i = args.index("-o")
+    if i + 1 >= len(args):
+        return None
+    out = args[i + 1]
+    rest = args[:i] + args[i + 2:]
+    sources = [a for a in rest if a.endswith(SOURCE_SUFFIXES)]
+    if len(sources) != 1:
+        return None
+    src = sources[0]
+    return src, out, [a for a in rest if a != src]
+
+
+def object_key(config: dict, other: list[str], use_header: bool, text: str) -> str:
+    """sha256 of the toolchain key, the non-file arguments, the header choice and the source
+    (pointer names renumbered: :func:`canonical`)."""
+    h = hashlib.sha256()
+    h.update(json.dumps([config.get("key", ""), other, use_header]).encode())
+    h.update(b"\0")
+    h.update(canonical(text).encode())
+    return h.hexdigest()
+
+
+def cache_enabled() -> bool:
+    return os.environ.get("NGCART_JIT_CACHE", "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def prune(objects: Path, max_bytes: float, stale_days: float, keep: Path | None = None):
+    """Remove objects unused for ``stale_days`` and then the least recently used ones until the
+    rest fit in ``max_bytes`` (``keep`` stays)."""
+    try:
+        entries = [(p.stat().st_mtime, p.stat().st_size, p) for p in objects.glob("*.o")]
+    except OSError:
+        return
+    now = time.time()
+    total = sum(size for _, size, _ in entries)
+    for mtime, size, p in sorted(entries, key=lambda e: e[0]):
+        if p == keep:
+            continue
+        if now - mtime > stale_days * 86400 or total > max_bytes:
+            try:
+                p.unlink()
+                p.with_suffix(".json").unlink(missing_ok=True)
+                total -= size
+            except OSError:
+                pass
+
+
+def compile_file(config: dict, args: list[str]) -> int:
+    """Compile as ``ngscxx ARGS`` would; returns the compiler's exit code (0 on a cache hit)."""
+    cmd = [config["compiler"], *config["flags"]]
+    parts = split_args(args)
+    if parts is None:                                   # not one generated file: pass through
+        return subprocess.call(cmd + ["-include", config["header"]] + args)
+    src, out, other = parts
+    text = Path(src).read_text(errors="replace")
+    use_header = needs_header(text)
+    if use_header:
+        cmd += ["-include", config["header"]]
+    cached = None
+    names = pointer_names(text)
+    if use_header and cache_enabled() and config.get("objects"):
+        cached = Path(config["objects"]) / (object_key(config, other, use_header, text) + ".o")
+        if _reuse(config, cached, names, Path(out)):
+            return 0
+    rc = subprocess.call(cmd + args)
+    if rc == 0 and cached is not None:
+        _store(config, cached, names, Path(out))
+    return rc
+
+
+def _reuse(config: dict, cached: Path, names: list[str], out: Path) -> bool:
+    """Write the cached object to ``out`` with its pointer symbols renamed to ``names``;
+    False if there is none (or it cannot be renamed)."""
+    try:
+        if not cached.exists():
+            return False
+        old = json.loads(cached.with_suffix(".json").read_text())
+        if len(old) != len(names):
+            return False
+        if old == names:
+            out.write_bytes(cached.read_bytes())
+        else:
+            objcopy = config.get("objcopy")
+            if not objcopy:
+                return False
+            renames = [f"--redefine-sym={a}={b}" for a, b in zip(old, names) if a != b]
+            if subprocess.call([objcopy, *renames, str(cached), str(out)]) != 0:
+                return False
+        os.utime(cached)                                 # recently used
+        return True
+    except (OSError, ValueError):
+        return False
+
+
+def _store(config: dict, cached: Path, names: list[str], out: Path):
+    """Keep a copy of the fresh object ``out`` (and the pointer names it was compiled with)."""
+    try:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        for target, data in ((cached.with_suffix(".json"), json.dumps(names).encode()),
+                             (cached, out.read_bytes())):         # the object last: its marker
+            tmp = target.with_name(f".{target.name}.{os.getpid()}")
+            tmp.write_bytes(data)
+            os.replace(tmp, target)
+        prune(cached.parent, config.get("max_bytes", 5e8), config.get("stale_days", 30),
+              keep=cached)
+    except OSError:
+        pass
+
+
+def main(argv: list[str]) -> int:
+    config = json.loads(Path(argv[0]).read_text())
+    return compile_file(config, argv[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -28,3 +28,8 @@ class SolverError(NgcartError):
     def __init__(self, message: str, *, time: float | None = None, dt: float | None = None):
         self.time, self.dt = time, dt
         super().__init__(message)
+
+
+class UnphysicalStateWarning(UserWarning):
+    """A converged state that the model's physics rules out (e.g. a solid compacted below any
+    solid volume fraction); the run goes on, the warning says where and what to change."""

@@ -186,6 +186,7 @@ def run_case(cond: str, mode: str, settings: dict, out: Path, *, resume=False, p
             "effects": list(spec.effects), "ndof": prob.ndof, "wall_time_s": wall,
             "resumed": bool(can_resume), "steps": int(traj.stats.get("steps", len(table["time"]))),
             "newton_iterations": int(traj.stats.get("newton_iterations", 0)),
+            "min_J": traj.stats.get("min_J"), "min_J_time": traj.stats.get("min_J_time"),
             "summary": summary, "snapshots": rec.snapshots,
             "table": {k: v.tolist() for k, v in table.items()}, "units": UNITS}
     write_table_csv(out / "runs" / f"{key}.csv", table)
@@ -389,11 +390,13 @@ def print_tables(res, conds, t_end, out=print):
             f"{_f(None if sl is None else sl['summary']['fls_mean_last_cycle'])} | "
             f"{_f(g(st, 'end', 'depth'))} | {_f(g(sl, 'end', 'depth'))} |")
     out("\n### Runs\n")
-    out("| run | dofs | steps | Newton its | wall [s] | resumed |")
-    out("|---|---|---|---|---|---|")
+    out("| run | dofs | steps | Newton its | wall [s] | resumed | smallest J = det F (at t [s]) |")
+    out("|---|---|---|---|---|---|---|")
     for (c, m), r in sorted(res.items()):
+        J = r.get("min_J")          # runs cached before it was recorded have none
+        where = "n/a" if J is None else f"{J:.3f} ({r.get('min_J_time', float('nan')):.3g})"
         out(f"| {c} {m} | {r['ndof']} | {r['steps']} | {r['newton_iterations']} | "
-            f"{r['wall_time_s']:.0f} | {r['resumed']} |")
+            f"{r['wall_time_s']:.0f} | {r['resumed']} | {where} |")
 
 
 def print_claims(cl, out=print):

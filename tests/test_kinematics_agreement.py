@@ -90,9 +90,12 @@ def _surface_strain_at_ramp_end(kin):
 
 def test_fast_ramp_needs_finite_strain():
     """10 % in 2 s: the linear theory compacts the drained surface by more than 100 % (u_y,y < -1,
-    meaningless), finite strain stays physical (stretch 1 + u_y,y = J > 0) and converges."""
-    eyy_small, _ = _surface_strain_at_ramp_end("small")
+    meaningless; the accepted-state watch says so: J = 1 + tr eps < 0.2), finite strain stays
+    physical (stretch 1 + u_y,y = J > 0) and converges."""
+    from ngcart.errors import UnphysicalStateWarning
+    with pytest.warns(UnphysicalStateWarning, match="pores closed"):
+        eyy_small, tr_small = _surface_strain_at_ramp_end("small")
     eyy_finite, tr = _surface_strain_at_ramp_end("finite")
-    assert eyy_small < -1.0
-    assert -0.9 < eyy_finite < -0.3
+    assert eyy_small < -1.0 and tr_small.stats["min_J"] < 0
+    assert -0.9 < eyy_finite < -0.3 and tr.stats["min_J"] > 0
     assert tr.time[-1] == pytest.approx(22.0) and tr.stats["cutbacks"] == 0

@@ -133,6 +133,33 @@ def test_a_failure_names_pore_closure(unconfined, monkeypatch):
         integrate(prob, case.experiment.runs[0].history, control="displacement")
 
 
+@pytest.mark.parametrize("strain", [0.05, 0.9])
+def test_accepted_states_are_watched_for_pore_closure(strain):
+    """Confined ramp (small strain, so J = 1 + tr eps = 1 - local compressive strain): 90 %
+    converges but compacts below any solid volume fraction (J -> 0.1 at equilibrium): the run
+    finishes with one UnphysicalStateWarning that names J and where, and its statistics hold
+    the smallest J; 5 % warns of nothing: its smallest J (0.55, the drained surface layer during
+    the 2 s ramp) lies between closure and the equilibrium value 1 - 0.05."""
+    import warnings
+
+    from ngcart.errors import UnphysicalStateWarning
+    from ngcart.solver.diagnostics import PORE_CLOSURE_J
+    case = CASES["confined-ramp"](eps0=strain, t0=2.0, hold=60.0)
+    prob = build_problem(case.experiment.specimen, case.experiment.test, case.model,
+                         MeshOptions(order=1, maxh=0.5))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        tr = integrate(prob, case.experiment.runs[0].history, control="displacement", rtol=1e-2)
+    found = [w for w in caught if issubclass(w.category, UnphysicalStateWarning)]
+    J, when = tr.stats["min_J"], tr.stats["min_J_time"]
+    if strain > 0.5:
+        assert len(found) == 1 and "J = det F" in str(found[0].message)
+        assert J < PORE_CLOSURE_J and 0 < when <= tr.time[-1]
+    else:
+        assert not found
+        assert PORE_CLOSURE_J < J <= 1 - strain + 1e-9
+
+
 def test_no_step_below_the_minimum_is_tried(unconfined, monkeypatch):
     """Cut-backs stop at MIN_STEP_FRACTION x t_end: from dt0 = 1e-10 s (t_end 8 s, minimum
     8e-12 s) a persistent failure tries 1e-10 and 2.5e-11 s, then raises (not 8 cut-backs down

@@ -17,7 +17,9 @@ free_dofs(force_control), prepare(t), accept(), reset(), delta, force, fluid_for
 loaded_area, force_factor; optionally max_step(t) (its own step limit),
 time_error_weights(t) -> (w_obs, w_p) (weights of the two terms of est; default 1, P_WEIGHT) and
 failure_hint() -> str (appended to the error when a step fails for good; default
-:func:`ngcart.solver.diagnostics.failure_hint`, pore closure).
+:func:`ngcart.solver.diagnostics.failure_hint`, pore closure).  Every accepted state is checked
+for pore closure (:class:`ngcart.solver.diagnostics.CompactionWatch`: a warning, and the run's
+smallest J in the statistics).
 See :class:`ngcart.solver.problem.BiphasicProblem`.
 """
 from __future__ import annotations
@@ -28,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SolverError
-from .diagnostics import failure_hint
+from .diagnostics import CompactionWatch, failure_hint
 from .newton import Newton, NewtonReport
 
 try:                                            # what NGSolve's sparse solvers raise
@@ -104,11 +106,13 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     force_control = control == "force"
     free = problem.free_dofs(force_control)
     newton = _newton(problem, newton_tol)
+    watch = _watch(problem)
     fact0, timers0 = newton.total_factorisations, newton.timers.as_dict()
     scales = scales or default_scales(problem, history, control)
     x = problem.gf.vec.FV().NumPy()
     if resume is None:
         problem.reset()
+        watch.reset()
     if tangent is not None:
         tangent.reset()
     pblk = problem.blocks["p"]
@@ -135,13 +139,16 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         rec_t, rec_d, rec_f, rec_ff, rec_it = (list(r) for r in resume["records"])
         seg_ts, seg_obs = list(resume["seg_ts"]), list(resume["seg_obs"])
         seg_xs = [np.array(v, dtype=float) for v in resume["seg_xs"]]
+        watch.reset()
+        watch.minimum, watch.time = resume.get("min_J", (1.0, 0.0))
 
     def state():
         return {"t": t, "dt": dt, "dt_prev": dt_prev, "steps": steps, "rejected": rejected,
                 "cutbacks": cutbacks_total, "records": [list(r) for r in
                                                         (rec_t, rec_d, rec_f, rec_ff, rec_it)],
                 "seg_ts": list(seg_ts), "seg_obs": list(seg_obs),
-                "seg_xs": [v.copy() for v in seg_xs], "device": problem.state_dict()}
+                "seg_xs": [v.copy() for v in seg_xs], "device": problem.state_dict(),
+                "min_J": (watch.minimum, watch.time)}
     max_step = getattr(problem, "max_step", None)
     weights = getattr(problem, "time_error_weights", None)
     wall0 = time.perf_counter()
@@ -218,6 +225,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         if tangent is not None:
             tangent.step(newton.last_inverse, free)
         problem.accept()
+        watch(t)
         rec_t.append(t)
         rec_d.append(problem.delta)
         rec_f.append(problem.force)
@@ -254,7 +262,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     stats = dict(steps=steps, rejected=rejected, cutbacks=cutbacks_total,
                  newton_iterations=int(np.sum(rec_it)),
                  factorisations=newton.total_factorisations - fact0,
-                 dofs=problem.ndof, wall_time=round(wall, 4), timers=timers)
+                 dofs=problem.ndof, wall_time=round(wall, 4), timers=timers,
+                 min_J=watch.minimum, min_J_time=watch.time)
     return Trajectory(np.array(rec_t), np.array(rec_d), np.array(rec_f), np.array(rec_ff),
                       np.array(rec_it), stats)
 
@@ -267,6 +276,14 @@ def _newton(problem, tol):
         make = getattr(problem, "make_newton", None)      # a device may bring its own solver
         cache[tol] = make(tol) if make is not None else Newton(problem, tol=tol)
     return cache[tol]
+
+
+def _watch(problem):
+    """The problem's CompactionWatch (built once: it compiles J and maps the quadrature points)."""
+    cache = problem.__dict__
+    if "_compaction_watch" not in cache:
+        cache["_compaction_watch"] = CompactionWatch(problem)
+    return cache["_compaction_watch"]
 
 
 def _check_grid(grid, bps):

@@ -5,6 +5,7 @@ The flag capture runs stand-in scripts (no compiler).  The header check asks GCC
 (GCC manual, -H), so the assertion fails if the header was built with other flags or is
 stale.  It builds the header on first use (~14 s, in the user cache directory).
 """
+import json
 import shutil
 import subprocess
 
@@ -116,7 +117,7 @@ def test_the_same_generated_source_is_compiled_once(tmp_path, stand_in):
     assert out.read_bytes() == first
     _compile(config, tmp_path, EVAL_SOURCE + "void g() {}\n")        # other text: compiled
     assert len(calls()) == 2
-    assert len(list((tmp_path / "objects").glob("*.o"))) == 2
+    assert len(list((tmp_path / "objects").glob("*" + jit_cc.ENTRY))) == 2
 
 
 def test_the_pointer_file_skips_the_header_and_is_not_cached(tmp_path, stand_in):
@@ -125,7 +126,7 @@ def test_the_pointer_file_skips_the_header_and_is_not_cached(tmp_path, stand_in)
         rc, _ = _compile(config, tmp_path, POINTER_SOURCE, name="code_1")
         assert rc == 0
     assert len(calls()) == 2 and all("-include" not in c for c in calls())
-    assert not list((tmp_path / "objects").glob("*.o"))
+    assert not list((tmp_path / "objects").glob("*" + jit_cc.ENTRY))
 
 
 def test_a_failed_compile_is_not_stored_and_the_switch_turns_the_cache_off(tmp_path, stand_in,
@@ -133,7 +134,7 @@ def test_a_failed_compile_is_not_stored_and_the_switch_turns_the_cache_off(tmp_p
     config, calls = stand_in
     failing = dict(config, compiler=_script(tmp_path / "bad", "exit 3\n"))
     assert _compile(failing, tmp_path, EVAL_SOURCE)[0] == 3
-    assert not list((tmp_path / "objects").glob("*.o"))
+    assert not list((tmp_path / "objects").glob("*" + jit_cc.ENTRY))
     monkeypatch.setenv("NGCART_JIT_CACHE", "0")
     _compile(config, tmp_path, EVAL_SOURCE)
     _compile(config, tmp_path, EVAL_SOURCE)
@@ -145,15 +146,16 @@ def test_shifted_pointer_names_reuse_the_object_renamed(tmp_path, stand_in):
     pointer6.. instead of pointer0..; it is the same object with its symbols renamed."""
     config, calls = stand_in
     log = tmp_path / "objcopy.log"
-    config["objcopy"] = _script(tmp_path / "objcopy", f'echo "$*" > {log}\n'
-                                'for a; do :; done; n=$#\n'
-                                'src=$(eval echo \\${$((n-1))}); cp "$src" "$a"\n')
+    config["objcopy"] = _script(tmp_path / "objcopy", f'echo "$*" > {log}\n')   # in place
     first = EVAL_SOURCE + "void *a = compiled_code_pointer0; void *b = compiled_code_pointer1;\n"
     later = EVAL_SOURCE + "void *a = compiled_code_pointer6; void *b = compiled_code_pointer7;\n"
     assert jit_cc.object_key(config, [], True, first) == jit_cc.object_key(config, [], True, later)
     other = later.replace("pointer7;", "pointer6;")
     assert jit_cc.object_key(config, [], True, other) != jit_cc.object_key(config, [], True, later)
     _compile(config, tmp_path, first)
+    entries = list((tmp_path / "objects").glob("*" + jit_cc.ENTRY))
+    head, _, obj = entries[0].read_bytes().partition(b"\n")   # names and object in one file
+    assert json.loads(head) == ["compiled_code_pointer0", "compiled_code_pointer1"] and obj
     rc, out = _compile(config, tmp_path, later)
     assert rc == 0 and len(calls()) == 1 and out.exists()
     assert log.read_text().split()[:2] == ["--redefine-sym=compiled_code_pointer0=compiled_code_pointer6",
@@ -178,11 +180,11 @@ def test_the_object_cache_keeps_the_recently_used_within_its_size(tmp_path):
     now = time.time()
     ages = {"new": 0, "mid": 100, "old": 200, "stale": (jt.STALE_DAYS + 1) * 86400}
     for name, age in ages.items():
-        p = tmp_path / f"{name}.o"
+        p = tmp_path / f"{name}{jit_cc.ENTRY}"
         p.write_bytes(b"x" * 1000)
         os.utime(p, (now - age, now - age))
     jit_cc.prune(tmp_path, max_bytes=2500, stale_days=jt.STALE_DAYS)
-    assert sorted(p.stem for p in tmp_path.glob("*.o")) == ["mid", "new"]
+    assert sorted(p.stem for p in tmp_path.glob("*" + jit_cc.ENTRY)) == ["mid", "new"]
 
 
 @pytest.mark.skipif(shutil.which("ngscxx") is None, reason="NGSolve's compiler script not on PATH")
@@ -196,7 +198,7 @@ def test_a_cached_integrand_evaluates_as_the_compiled_one(tmp_path):
     tools = jt.toolchain()
     assert tools is not None
     objects = tools / "objects"
-    before = set(objects.glob("*.o")) if objects.exists() else set()
+    before = set(objects.glob("*" + jit_cc.ENTRY)) if objects.exists() else set()
     mesh = ngs.Mesh(unit_square.GenerateMesh(maxh=0.5))
     c = random.random()                      # a constant no earlier run compiled
     p = ngs.Parameter(2.0)
@@ -209,7 +211,7 @@ def test_a_cached_integrand_evaluates_as_the_compiled_one(tmp_path):
         with jt.compiler_on_path():
             compiled = cf().Compile(realcompile=True, wait=True)
         values.append(ngs.Integrate(compiled, mesh, order=6))
-    new = set(objects.glob("*.o")) - before
+    new = set(objects.glob("*" + jit_cc.ENTRY)) - before
     assert len(new) == 1, f"{len(new)} new objects for two compiles of one integrand"
     p.Set(3.0)                               # the pointer file is this process's: Parameters work
     with jt.compiler_on_path():

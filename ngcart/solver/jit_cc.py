@@ -9,13 +9,13 @@ process's addresses (no includes).  So
 * a file that includes none of :data:`HEADERS` is compiled without ``-include`` of the
   precompiled header (loading the ~220 MB header cost 1.4 s for the pointer file; 0.03 s
   without);
-* an object is stored under ``objects/<sha256>.o`` of the toolchain directory, keyed by the
+* an object is stored under ``objects/<sha256>.entry`` of the toolchain directory, keyed by the
   toolchain's key, the arguments (file names removed) and the source text with its pointer
   names renumbered from 0 (NGSolve numbers them with a process-wide counter, so the same
   integrand compiled later in a process reads ``compiled_code_pointer6..11`` instead of
   ``0..5``); a later compile of the same text copies the object instead of compiling, renaming
   its pointer symbols to the current ones with ``objcopy --redefine-sym`` where they differ (the
-  names it was compiled with are kept beside it in ``<sha256>.json``).  The pointer file is
+  entry is one file: a JSON line with the names it was compiled with, then the object).  The pointer file is
   never cached (its text changes with the addresses).  The cache keeps the most recently used
   objects up to ``max_bytes`` and drops objects unused for ``stale_days``.
   ``NGCART_JIT_CACHE=0`` in the environment turns it off.
@@ -37,6 +37,8 @@ from pathlib import Path
 HEADERS = ("coefficient.hpp", "symbolicintegrator.hpp")
 SOURCE_SUFFIXES = (".cpp", ".cc", ".cxx", ".C")
 POINTER = re.compile(r"\bcompiled_code_pointer(\d+)\b")
+#: suffix of a cache entry: a JSON line with the pointer names, then the object file's bytes
+ENTRY = ".entry"
 
 
 def pointer_names(text: str) -> list[str]:
@@ -94,7 +96,7 @@ def prune(objects: Path, max_bytes: float, stale_days: float, keep: Path | None 
     """Remove objects unused for ``stale_days`` and then the least recently used ones until the
     rest fit in ``max_bytes`` (``keep`` stays)."""
     try:
-        entries = [(p.stat().st_mtime, p.stat().st_size, p) for p in objects.glob("*.o")]
+        entries = [(p.stat().st_mtime, p.stat().st_size, p) for p in objects.glob("*" + ENTRY)]
     except OSError:
         return
     now = time.time()
@@ -105,7 +107,6 @@ def prune(objects: Path, max_bytes: float, stale_days: float, keep: Path | None 
         if now - mtime > stale_days * 86400 or total > max_bytes:
             try:
                 p.unlink()
-                p.with_suffix(".json").unlink(missing_ok=True)
                 total -= size
             except OSError:
                 pass
@@ -125,7 +126,7 @@ def compile_file(config: dict, args: list[str]) -> int:
     cached = None
     names = pointer_names(text)
     if use_header and cache_enabled() and config.get("objects"):
-        cached = Path(config["objects"]) / (object_key(config, other, use_header, text) + ".o")
+        cached = Path(config["objects"]) / (object_key(config, other, use_header, text) + ENTRY)
         if _reuse(config, cached, names, Path(out)):
             return 0
     rc = subprocess.call(cmd + args)
@@ -134,41 +135,40 @@ def compile_file(config: dict, args: list[str]) -> int:
     return rc
 
 
-def _reuse(config: dict, cached: Path, names: list[str], out: Path) -> bool:
-    """Write the cached object to ``out`` with its pointer symbols renamed to ``names``;
-    False if there is none (or it cannot be renamed)."""
+def _reuse(config: dict, entry: Path, names: list[str], out: Path) -> bool:
+    """Write the cached object of ``entry`` to ``out`` with its pointer symbols renamed to
+    ``names``; False if there is none (or it cannot be renamed)."""
     try:
-        if not cached.exists():
+        if not entry.exists():
             return False
-        old = json.loads(cached.with_suffix(".json").read_text())
-        if len(old) != len(names):
+        head, _, obj = entry.read_bytes().partition(b"\n")
+        old = json.loads(head)
+        if len(old) != len(names) or not obj:
             return False
-        if old == names:
-            out.write_bytes(cached.read_bytes())
-        else:
+        out.write_bytes(obj)
+        if old != names:
             objcopy = config.get("objcopy")
-            if not objcopy:
-                return False
             renames = [f"--redefine-sym={a}={b}" for a, b in zip(old, names) if a != b]
-            if subprocess.call([objcopy, *renames, str(cached), str(out)]) != 0:
+            if not objcopy or subprocess.call([objcopy, *renames, str(out)]) != 0:
+                out.unlink(missing_ok=True)
                 return False
-        os.utime(cached)                                 # recently used
+        os.utime(entry)                                  # recently used
         return True
     except (OSError, ValueError):
         return False
 
 
-def _store(config: dict, cached: Path, names: list[str], out: Path):
-    """Keep a copy of the fresh object ``out`` (and the pointer names it was compiled with)."""
+def _store(config: dict, entry: Path, names: list[str], out: Path):
+    """Keep the fresh object ``out`` with the pointer names it was compiled with, as one file
+    (a JSON line, then the object's bytes) replaced atomically: two processes storing the same
+    integrand with different numbering cannot mix one's names with the other's object."""
     try:
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        for target, data in ((cached.with_suffix(".json"), json.dumps(names).encode()),
-                             (cached, out.read_bytes())):         # the object last: its marker
-            tmp = target.with_name(f".{target.name}.{os.getpid()}")
-            tmp.write_bytes(data)
-            os.replace(tmp, target)
-        prune(cached.parent, config.get("max_bytes", 5e8), config.get("stale_days", 30),
-              keep=cached)
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        tmp = entry.with_name(f".{entry.name}.{os.getpid()}")
+        tmp.write_bytes(json.dumps(names).encode() + b"\n" + out.read_bytes())
+        os.replace(tmp, entry)
+        prune(entry.parent, config.get("max_bytes", 5e8), config.get("stale_days", 30),
+              keep=entry)
     except OSError:
         pass
 

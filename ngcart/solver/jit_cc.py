@@ -88,8 +88,9 @@ def object_key(config: dict, other: list[str], use_header: bool, text: str) -> s
     return h.hexdigest()
 
 
-def cache_enabled() -> bool:
-    return os.environ.get("NGCART_JIT_CACHE", "1").strip().lower() not in ("0", "false", "no", "off")
+def switched_on(variable: str) -> bool:
+    """False when the environment variable is 0/false/no/off (default: on)."""
+    return os.environ.get(variable, "1").strip().lower() not in ("0", "false", "no", "off")
 
 
 def prune(objects: Path, max_bytes: float, stale_days: float, keep: Path | None = None):
@@ -123,15 +124,15 @@ def compile_file(config: dict, args: list[str]) -> int:
     use_header = needs_header(text)
     if use_header:
         cmd += ["-include", config["header"]]
-    cached = None
+    entry = None
     names = pointer_names(text)
-    if use_header and cache_enabled() and config.get("objects"):
-        cached = Path(config["objects"]) / (object_key(config, other, use_header, text) + ENTRY)
-        if _reuse(config, cached, names, Path(out)):
+    if use_header and switched_on("NGCART_JIT_CACHE") and config.get("objects"):
+        entry = Path(config["objects"]) / (object_key(config, other, use_header, text) + ENTRY)
+        if _reuse(config, entry, names, Path(out)):
             return 0
     rc = subprocess.call(cmd + args)
-    if rc == 0 and cached is not None:
-        _store(config, cached, names, Path(out))
+    if rc == 0 and entry is not None:
+        _store(config, entry, names, Path(out))
     return rc
 
 

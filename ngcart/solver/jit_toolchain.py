@@ -55,7 +55,7 @@ _state: dict = {}
 
 def enabled() -> bool:
     """False when ``NGCART_JIT_PCH`` is 0/false/no/off."""
-    return os.environ.get("NGCART_JIT_PCH", "1").strip().lower() not in ("0", "false", "no", "off")
+    return jit_cc.switched_on("NGCART_JIT_PCH")
 
 
 def cache_dir() -> Path:
@@ -100,9 +100,10 @@ def capture_flags(script: str, env_path: str | None = None) -> tuple[str, list[s
     return compiler, args[:-1]
 
 
-def _wrapper(compiler: str, flags: list[str]) -> str:
-    words = " ".join(shlex.quote(w) for w in [compiler, *flags])
-    return f"#!/bin/sh\n# written by ngcart.solver.jit_toolchain\nexec {words} \"$@\"\n"
+def _wrapper(*words: str) -> str:
+    """A shell script that runs ``words`` followed by its own arguments."""
+    line = " ".join(shlex.quote(w) for w in words)
+    return f"#!/bin/sh\n# written by ngcart.solver.jit_toolchain\nexec {line} \"$@\"\n"
 
 
 def _compiler_version(compiler: str) -> str:
@@ -204,11 +205,9 @@ def _build() -> Path | None:
               "objcopy": shutil.which("objcopy"),
               "stale_days": STALE_DAYS}
     write_atomic(out / "config.json", json.dumps(config, indent=1))
-    cc = " ".join(shlex.quote(w) for w in (sys.executable, "-I", "-S", jit_cc.__file__,
-                                           str(out / "config.json")))
-    write_atomic(out / "ngscxx", f"#!/bin/sh\n# written by ngcart.solver.jit_toolchain\n"
-                                 f"exec {cc} \"$@\"\n", 0o755)
-    write_atomic(out / "ngsld", _wrapper(ld[0], ld[1]), 0o755)
+    write_atomic(out / "ngscxx", _wrapper(sys.executable, "-I", "-S", jit_cc.__file__,
+                                          str(out / "config.json")), 0o755)
+    write_atomic(out / "ngsld", _wrapper(ld[0], *ld[1]), 0o755)
     return out
 
 

@@ -146,7 +146,8 @@ def _add_simulate(sub) -> None:
 
 def model_summary(spec, catalog) -> dict:
     """Model spec for summaries: kinematics, effects, parameters as {value, unit}, free, file."""
-    params = catalog(spec.effects)
+    options = getattr(spec, "options", None)
+    params = catalog(spec.effects, options) if options else catalog(spec.effects)
     return {"file": spec.source, "kinematics": spec.kinematics, "effects": list(spec.effects),
             "parameters": {n: {"value": v, "unit": params[n].unit} for n, v in spec.parameters.items()},
             "free": None if spec.free is None else list(spec.free),
@@ -253,10 +254,11 @@ def cmd_effects(args) -> int:
     if args.json:
         print(json.dumps({n: {"summary": REGISTRY[n].summary(), "linear": REGISTRY[n].linear,
                               "module": REGISTRY[n].__module__, "options": REGISTRY[n].options,
+                              "forms": {f: list(v) for f, v in REGISTRY[n].forms.items()},
                               "parameters": [{"name": p.name, "default": p.default, "unit": p.unit,
                                               "bounds": list(p.bounds), "null": p.null,
-                                              "fixed": p.fixed, "log": p.log,
-                                              "description": p.description}
+                                              "fixed": p.fixed, "log": p.log, "role": p.role,
+                                              "order": p.order, "description": p.description}
                                              for p in REGISTRY[n].params]}
                           for n in names}, indent=2))
     else:

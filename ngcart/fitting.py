@@ -11,7 +11,9 @@ physical ranges) in the parameter space of :class:`ngcart.sensitivity.Space` (lo
 with the Jacobian of :func:`ngcart.sensitivity.sensitivities`: tangent-linear (computed in the
 same run as the prediction) when the model supports it, else finite differences on frozen grids.
 A parameter set where the solver fails returns non-finite residuals: the optimiser then steps
-back (shrinks its trust region) and the event is logged in ``FitResult.log``.
+back (shrinks its trust region) and the event is logged in ``FitResult.log``.  A trial point whose
+solution leaves the model's validity (UnphysicalStateWarning, e.g. closed pores) is noted once in
+the log; the warning itself is raised only when the optimum does so too.
 
 Standard errors: covariance (J^T J)^-1 of the sigma-weighted Jacobian in theta, times
 max(1, reduced chi^2) (so a visible misfit widens them, lmfit's scale_covar), mapped to values
@@ -21,12 +23,13 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from .errors import InputError, SolverError
+from .errors import InputError, SolverError, UnphysicalStateWarning
 from .model import Biphasic, catalog
 from .modelfile import ModelSpec
 from .sensitivity import ForwardBank, Space, fd_jacobian, sensitivities
@@ -38,11 +41,12 @@ GAMMA_GOOD, GAMMA_POOR = 5.0, 15.0
 
 
 def _structure(model):
-    """(kinematics, effects, values, free) of a ModelSpec or a Biphasic."""
+    """(kinematics, effects, values, free, options) of a ModelSpec or a Biphasic."""
     if isinstance(model, ModelSpec):
-        return model.kinematics, tuple(model.effects), dict(model.parameters), model.free
+        return (model.kinematics, tuple(model.effects), dict(model.parameters), model.free,
+                dict(model.options or {}))
     if isinstance(model, Biphasic):
-        return model.kinematics, model.effect_names, model.values, None
+        return model.kinematics, model.effect_names, model.values, None, model.options
     raise TypeError(f"model must be a ModelSpec or a Biphasic, not {type(model).__name__}")
 
 
@@ -117,6 +121,7 @@ class FitResult:
     grids: list = field(default_factory=list)   # the adaptive time grids of the runs at the optimum
     sensitivity: str = ""
     bank: ForwardBank | None = None
+    options: dict = field(default_factory=dict)   # effect name -> its options (e.g. its form)
 
     # -- derived -----------------------------------------------------------------------------
     @property
@@ -143,11 +148,11 @@ class FitResult:
 
     @property
     def params(self) -> dict:
-        return catalog(self.effects)
+        return catalog(self.effects, self.options)
 
     def spec(self, free=None) -> ModelSpec:
         return ModelSpec(self.kinematics, tuple(self.effects), dict(self.values),
-                         tuple(free or self.free))
+                         tuple(free or self.free), options=dict(self.options))
 
     # -- output ------------------------------------------------------------------------------
     def parameters_dict(self) -> dict:
@@ -160,7 +165,8 @@ class FitResult:
         return {
             "experiment": {"name": self.experiment.name, "file": self.experiment.path,
                            "kind": self.experiment.test.kind, "control": self.experiment.test.control},
-            "model": {"kinematics": self.kinematics, "effects": list(self.effects)},
+            "model": {"kinematics": self.kinematics, "effects": list(self.effects),
+                      **({"options": self.options} if self.options else {})},
             "free": list(self.free),
             "parameters": self.parameters_dict(),
             "correlation": {"order": list(self.free), "matrix": self.correlation},
@@ -234,26 +240,29 @@ class FitResult:
             names += [p.name for p in plot_fit(self, out)]
         return names
 
-    def refit(self, add=None, *, free=None, start: dict | None = None, **kw) -> "FitResult":
-        """Fit again with the effect ``add`` (a name, or a diagnosis Candidate whose linearised
-        estimate is then the start) switched on (its non-fixed parameters freed), started
-        at the fitted values updated by ``start`` (new parameters default to the effect's
-        defaults), reusing the forward models and the noise."""
-        if hasattr(add, "effect") and hasattr(add, "estimate"):    # a diagnosis Candidate
-            start = dict(add.adjusted, **add.estimate, **(start or {}))
-            add = add.effect
+    def refit(self, add=None, *, free=None, start: dict | None = None, options: dict | None = None,
+              **kw) -> "FitResult":
+        """Fit again with the effect ``add`` (a name) switched on (its non-fixed parameters
+        freed; ``options``: its options, e.g. its form), started at the fitted values updated by
+        ``start`` (new parameters default to the effect's defaults), reusing the forward models
+        and the noise.  (The measurement loop's moves refit through :mod:`ngcart.moves`.)"""
         effects = tuple(self.effects) + ((add,) if add else ())
-        cat = catalog(effects)
-        values = dict(self.values)
+        opts = dict(self.options, **({add: dict(options)} if add and options else {}))
+        cat = catalog(effects, opts)
+        values = {n: v for n, v in self.values.items() if n in cat}
         new = [n for n in cat if n not in values]
         for n in new:
             values[n] = cat[n].default
         values.update(start or {})
         free = tuple(free) if free is not None else tuple(self.free) + tuple(
             n for n in new if not cat[n].fixed)
-        spec = ModelSpec(self.kinematics, effects, values, free)
+        spec = ModelSpec(self.kinematics, effects, values, free, options=opts)
+        return self.refit_spec(spec, **kw)
+
+    def refit_spec(self, spec: ModelSpec, **kw) -> "FitResult":
+        """Fit ``spec`` to the same data with the same noise and forward models."""
         kw = dict(dict(noise=self.noise, noise_source=self.noise_source, bank=self.bank), **kw)
-        return fit(self.experiment, spec, free, **kw)
+        return fit(self.experiment, spec, spec.free, **kw)
 
 
 def _verdict(free, J, corr, stderr, values, at_bound) -> dict:
@@ -321,8 +330,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     if isinstance(experiment, (ModelSpec, Biphasic)) and not isinstance(model, (ModelSpec, Biphasic)):
         experiment, model = model, experiment          # fit(model, experiment) reads as well
     check_data(experiment)
-    kin, effects, values, spec_free = _structure(model)
-    params = catalog(effects)
+    kin, effects, values, spec_free, effect_options = _structure(model)
+    params = catalog(effects, effect_options)
     values = {n: values.get(n, p.default) for n, p in params.items()}
     free = tuple(free or spec_free or default_free(params))
     for n in free:
@@ -331,7 +340,7 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
                              fix="choose from " + ", ".join(params))
     if bank is None:
         bank = ForwardBank(experiment, options or MeshOptions(), rtol=rtol, newton_tol=newton_tol)
-    fm = bank.get(kin, effects)
+    fm = bank.get(kin, effects, effect_options)
     measured = fm.measured()
     if noise is None:
         sigma, how = noise_level(experiment, measured)
@@ -351,7 +360,7 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     method = "tangent-linear" if use_tangent else "finite differences on frozen time grids"
     fixed = {k: v for k, v in values.items() if k not in free}
     cache = {"theta": None, "pred": None, "r": None, "jac": {}, "last_jac": None, "last": None}
-    counts = {"nfev": 0, "njev": 0, "failures": 0, "broyden": 0}
+    counts = {"nfev": 0, "njev": 0, "failures": 0, "broyden": 0, "unphysical": 0}
     broyden = False
 
     def full(theta):
@@ -362,11 +371,22 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
             return cache["r"]          # e.g. scipy's first call at the start we evaluated
         counts["nfev"] += 1
         try:
-            if use_tangent:          # prediction and Jacobian in one run
-                pred, jac, _ = sensitivities(fm, full(theta), space, method="tangent", adapt=True)
-                cache["jac"] = {theta.tobytes(): np.vstack(jac) / sigma}
-            else:
-                pred = fm.predict(full(theta), adapt=True)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", UnphysicalStateWarning)
+                if use_tangent:          # prediction and Jacobian in one run
+                    pred, jac, _ = sensitivities(fm, full(theta), space, method="tangent", adapt=True)
+                    cache["jac"] = {theta.tobytes(): np.vstack(jac) / sigma}
+                else:
+                    pred = fm.predict(full(theta), adapt=True)
+            unphysical = [str(w.message) for w in caught if issubclass(w.category, UnphysicalStateWarning)]
+            for w in caught:
+                if not issubclass(w.category, UnphysicalStateWarning):
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            if unphysical and not counts["unphysical"]:
+                note(f"at {_fmt(space.values(theta))} the solution leaves the model's validity: "
+                     f"{unphysical[0]} (reported once per fit; see the warning if the optimum does too)")
+            counts["unphysical"] += bool(unphysical)
+            cache["unphysical"] = unphysical[0] if unphysical else None
         except (SolverError, InputError) as e:
             counts["failures"] += 1
             cache["theta"] = None
@@ -459,6 +479,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         raise SolverError(f"the solver fails at the fitted parameters {_fmt(space.values(theta))}")
     J = jacobian(theta, exact=True)
     pred = cache["pred"]
+    if cache.get("unphysical"):                # the optimum itself: the user must see it
+        warnings.warn(cache["unphysical"], UnphysicalStateWarning, stacklevel=2)
     final = full(theta)
     chi2 = float(r @ r)
     at_bound = {}
@@ -497,7 +519,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         bic=crit["bic"], identifiability=ident, stderr_scale=math.sqrt(scale),
         success=success, message=message, nfev=counts["nfev"],
         njev=counts["njev"], wall_time=time.perf_counter() - t0, log=messages,
-        grids=[None if g is None else g.copy() for g in fm.grids], sensitivity=method, bank=bank)
+        grids=[None if g is None else g.copy() for g in fm.grids], sensitivity=method, bank=bank,
+        options={k: dict(v) for k, v in effect_options.items() if k in effects and v})
 
 
 def _fmt(values: dict) -> str:

@@ -57,6 +57,23 @@ class ForwardModel:
         self.grids = [None] * len(experiment.runs)
         self.trajectories = [None] * len(experiment.runs)
         self.evaluations = 0
+        self._tangents: dict = {}        # name set -> TangentLinear (forms built once)
+
+    def subset(self, indices) -> "ForwardModel":
+        """A forward model of the runs ``indices`` that shares this one's problem, model and
+        tangent forms (so no mesh or form is built again); its time grids start from this one's."""
+        import dataclasses
+        view = ForwardModel.__new__(ForwardModel)
+        view.experiment = dataclasses.replace(self.experiment,
+                                              runs=tuple(self.experiment.runs[i] for i in indices))
+        view.model, view.options, view.problem = self.model, self.options, self.problem
+        view.rtol, view.newton_tol = self.rtol, self.newton_tol
+        view.control, view.observable = self.control, self.observable
+        view.grids = [None if self.grids[i] is None else self.grids[i].copy() for i in indices]
+        view.trajectories = [None] * len(indices)
+        view.evaluations = 0
+        view._tangents = self._tangents
+        return view
 
     # -- data ------------------------------------------------------------------------------
     def sample_times(self, i: int) -> np.ndarray:
@@ -115,10 +132,9 @@ class ForwardModel:
         """
         from .solver.tangent import TangentLinear
         names = tuple(names)
-        cache = self.__dict__.setdefault("_tangents", {})    # one per name set: forms build once
-        if names not in cache:
-            cache[names] = TangentLinear(self.problem, names)
-        tl = cache[names]
+        if names not in self._tangents:
+            self._tangents[names] = TangentLinear(self.problem, names)
+        tl = self._tangents[names]
         self.model.set(**values)
         preds, jacs = [], []
         for i, run in enumerate(self.experiment.runs):

@@ -13,6 +13,7 @@ from ngsolve import InnerProduct, Trace, log
 
 from .effects import Effect, ModelContext, make_effect
 from .effects.base import catalog as effects_catalog
+from .effects.base import instances, options_of
 from .errors import InputError
 from .parameters import Param
 
@@ -26,19 +27,19 @@ class Biphasic:
     """A biphasic cartilage model.
 
     ``Biphasic(kinematics="finite", effects=["strain_permeability"], E=0.44, k0=0.02943, M=38)``;
-    parameter values are in internal units (MPa, mm^4/(N s), ...). Values live in NGSolve
+    parameter values are in internal units (MPa, mm^4/(N s), ...); ``options`` (effect name ->
+    its options, e.g. its form) applies to effects given by name. Values live in NGSolve
     ``Parameter`` objects (``self.P``): forms built from this model follow :meth:`set`.
     """
 
     KINEMATICS = ("small", "finite")
 
-    def __init__(self, kinematics: str = "small", effects=(), **values):
+    def __init__(self, kinematics: str = "small", effects=(), *, options: dict | None = None, **values):
         if kinematics not in self.KINEMATICS:
             raise InputError(f"unknown kinematics '{kinematics}'", where="[model] kinematics",
                              fix="use 'small' or 'finite'")
         self.kinematics = kinematics
-        self.effects: tuple[Effect, ...] = tuple(
-            e if isinstance(e, Effect) else make_effect(e) for e in effects)
+        self.effects: tuple[Effect, ...] = instances(effects, options)
         self.catalog: dict[str, Param] = catalog(self.effects)
         self.P = {name: ngs.Parameter(prm.default) for name, prm in self.catalog.items()}
         self.set(**values)
@@ -72,6 +73,11 @@ class Biphasic:
     @property
     def effect_names(self) -> tuple[str, ...]:
         return tuple(e.name for e in self.effects)
+
+    @property
+    def options(self) -> dict:
+        """effect name -> the options that rebuild its instance (non-default ones only)."""
+        return options_of(self.effects)
 
     @classmethod
     def from_spec(cls, spec) -> "Biphasic":
@@ -119,6 +125,7 @@ class Biphasic:
         return f"Biphasic({self.kinematics!r}, effects={list(self.effect_names)}, {vals})"
 
 
-def catalog(effects=()) -> dict[str, Param]:
-    """Every parameter of the base model plus the given effects (names must be unique)."""
-    return effects_catalog(effects)
+def catalog(effects=(), options: dict | None = None) -> dict[str, Param]:
+    """Every parameter of the base model plus the given effects in their forms (names must be
+    unique)."""
+    return effects_catalog(effects, options)

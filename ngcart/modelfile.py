@@ -1,8 +1,8 @@
 """Model files: kinematics, effects, parameter values (with units) and the fit's free parameters.
 
-A *catalog* is a callable ``catalog(effects) -> dict[str, Param]`` giving every Param of the base
-model plus the named effects (raising InputError for an unknown effect); the default is the
-effects registry (:func:`registry_catalog`).
+A *catalog* is a callable ``catalog(effects, options=None) -> dict[str, Param]`` giving every
+Param of the base model plus the named effects in the forms their options choose (raising
+InputError for an unknown effect); the default is the effects registry (:func:`registry_catalog`).
 
     [model]
     kinematics = "finite"
@@ -10,6 +10,8 @@ effects registry (:func:`registry_catalog`).
     plugins = ["my_effect.py"]            # user effect files, relative to this file (optional)
     [model.fibrils]                       # options of one effect (optional)
     directions = ["x", "hoop"]
+    [model.depth_modulus]
+    form = "legendre"                     # an effect's form (default: its first form)
     [parameters]
     E = "0.44 MPa"
     M = 38
@@ -26,7 +28,7 @@ from .tomlio import check_keys, choice, dumps, expect_table, read_toml, unknown_
 from .units import format_quantity, to_internal
 
 KINEMATICS = ("small", "finite")
-Catalog = Callable[[tuple], "dict[str, Param]"]
+Catalog = Callable[..., "dict[str, Param]"]
 
 
 @dataclass(frozen=True)
@@ -45,7 +47,7 @@ class ModelSpec:
     options: dict = field(default_factory=dict)
 
 
-def base_catalog(effects) -> dict[str, Param]:
+def base_catalog(effects, options=None) -> dict[str, Param]:
     """The base biphasic model's parameters; no effects exist yet (the effects library replaces this)."""
     if effects:
         raise InputError(f"unknown effect {effects[0]!r}", where="[model] effects",
@@ -53,10 +55,10 @@ def base_catalog(effects) -> dict[str, Param]:
     return dict(BASE_PARAMS)
 
 
-def registry_catalog(effects) -> dict[str, Param]:
+def registry_catalog(effects, options=None) -> dict[str, Param]:
     """Base parameters plus those of the registered effects (:func:`ngcart.effects.catalog`)."""
     from .effects import catalog
-    return catalog(effects)
+    return catalog(effects, options)
 
 
 def _names(value, what, *, file, where) -> tuple[str, ...]:
@@ -69,9 +71,9 @@ def _names(value, what, *, file, where) -> tuple[str, ...]:
     return tuple(value)
 
 
-def _catalog(catalog, effects, *, file) -> dict[str, Param]:
+def _catalog(catalog, effects, options=None, *, file) -> dict[str, Param]:
     try:
-        return catalog(effects)
+        return catalog(effects, options) if options else catalog(effects)
     except InputError as e:
         raise InputError(e.problem, file=file, where=e.where or "[model] effects", fix=e.fix) from None
 
@@ -122,8 +124,8 @@ def load_model(path, catalog: Catalog | None = None) -> ModelSpec:
     check_keys(model, MODEL_KEYS + effects, file=file, where="[model]")
     kinematics = choice(model.get("kinematics", "small"), KINEMATICS, file=file, where="[model] kinematics")
     plugins = _plugins(model, path, file=file)
-    params = _catalog(catalog, effects, file=file)
     options = _options(model, effects, file=file)
+    params = _catalog(catalog, effects, options, file=file)
     given = expect_table(doc.get("parameters", {}), file=file, where="[parameters]")
     for name in given:
         if name not in params:
@@ -155,7 +157,7 @@ def model_doc(spec: ModelSpec, catalog: Catalog | None = None, *, base_dir=None)
     """The TOML document of ``spec``: parameters as strings with internal units, e.g. "0.44 MPa".
     Plugin paths are written relative to ``base_dir`` (the new file's folder) when given."""
     import os
-    params = _catalog(catalog or registry_catalog, spec.effects, file=None)
+    params = _catalog(catalog or registry_catalog, spec.effects, spec.options, file=None)
     model = {"kinematics": spec.kinematics, "effects": list(spec.effects)}
     if spec.plugins:
         model["plugins"] = [Path(os.path.relpath(p, base_dir)).as_posix() if base_dir else str(p)
@@ -163,7 +165,8 @@ def model_doc(spec: ModelSpec, catalog: Catalog | None = None, *, base_dir=None)
     for name, opts in (spec.options or {}).items():
         model[name] = dict(opts)
     doc = {"model": model,
-           "parameters": {n: format_quantity(v, params[n].dimension) for n, v in spec.parameters.items()}}
+           "parameters": {n: format_quantity(v, params[n].dimension) for n, v in spec.parameters.items()
+                          if n in params}}
     if spec.free is not None:
         doc["fit"] = {"free": list(spec.free)}
     return doc

@@ -31,6 +31,17 @@ class Param:
     default: value in internal units; bounds: physical range (inclusive);
     null: value at which the owning effect is switched off (None for base parameters);
     log: fit in log space (parameters that span decades); fixed: not fitted by default.
+    role: what freeing the parameter means to the measurement loop (ngcart.moves):
+      "switch" (the default when a null is given) switches the effect on: tested when the
+               effect is added;
+      "order"  a higher-order term of the effect's law (null 0, fixed): released one order
+               at a time, after the lower orders (``order`` 2, 3, ...);
+      "form"   a nested change of the law's form (null 0, fixed), e.g. a toe region;
+      "shape"  a fixed shape constant the loop may release from its current value;
+      None     (without a null) a parameter the loop never tests.
+    label: a few words saying what releasing the parameter adds ("second relaxation branch").
+    scan: values at which the loop's score test tries a parameter that has no null and cannot be
+      told from the data while its effect is off (e.g. a relaxation time): the sup-score test.
     """
 
     name: str
@@ -41,6 +52,20 @@ class Param:
     log: bool = False
     fixed: bool = False
     description: str = ""
+    role: str | None = None
+    order: int = 0
+    label: str = ""
+    scan: tuple = ()
+
+    ROLES = ("switch", "order", "form", "shape")
+
+    def __post_init__(self):
+        if self.role is None and self.null is not None:
+            object.__setattr__(self, "role", "switch")
+        if self.role is not None and self.role not in self.ROLES:
+            raise ValueError(f"Param {self.name}: role {self.role!r} is not one of {self.ROLES}")
+        if self.role in ("order", "form") and self.null is None:
+            raise ValueError(f"Param {self.name}: role {self.role!r} needs a null value")
 
     @property
     def unit(self) -> str:

@@ -28,10 +28,21 @@ from .model import Biphasic
 from .setups import MeshOptions
 
 
+def structure_key(kinematics: str, effects=(), options: dict | None = None) -> tuple:
+    """A hashable key of a model structure: kinematics, effect names and their options."""
+    import json
+    opts = tuple(sorted((name, json.dumps(o, sort_keys=True, default=str))
+                        for name, o in (options or {}).items() if o and name in effects))
+    return (kinematics, tuple(effects), opts)
+
+
 class ForwardBank:
-    """One :class:`ForwardModel` per model structure (kinematics, effects), built once and reused.
+    """One :class:`ForwardModel` per model structure (kinematics, effects and their options, e.g.
+    forms), built once and reused.
 
     Forms are built once per structure; fits and sensitivities only change parameter values.
+    :meth:`subset` gives a bank over some of the runs whose forward models share the parent's
+    problems (no new meshes or forms), e.g. for leave-one-run-out fits.
     """
 
     def __init__(self, experiment, options: MeshOptions = MeshOptions(), *, rtol: float = 1e-4,
@@ -39,14 +50,31 @@ class ForwardBank:
         self.experiment, self.options = experiment, options
         self.rtol, self.newton_tol, self.jit = rtol, newton_tol, jit
         self._models: dict = {}
+        self._parent: ForwardBank | None = None
+        self._indices: tuple = ()
 
-    def get(self, kinematics: str, effects=()) -> ForwardModel:
-        key = (kinematics, tuple(effects))
+    def get(self, kinematics: str, effects=(), options: dict | None = None) -> ForwardModel:
+        key = structure_key(kinematics, effects, options)
         if key not in self._models:
-            model = Biphasic(kinematics, tuple(effects))
-            self._models[key] = ForwardModel(self.experiment, model, self.options, rtol=self.rtol,
-                                             newton_tol=self.newton_tol, jit=self.jit)
+            if self._parent is not None:
+                fm = self._parent.get(kinematics, effects, options).subset(self._indices)
+            else:
+                model = Biphasic(kinematics, tuple(effects), options=options)
+                fm = ForwardModel(self.experiment, model, self.options, rtol=self.rtol,
+                                  newton_tol=self.newton_tol, jit=self.jit)
+            self._models[key] = fm
         return self._models[key]
+
+    def subset(self, indices) -> "ForwardBank":
+        """A bank over the runs ``indices`` of this one (sharing its problems)."""
+        root = self if self._parent is None else self._parent
+        indices = tuple(self._indices[i] for i in indices) if self._parent is not None else tuple(indices)
+        import dataclasses
+        runs = tuple(root.experiment.runs[i] for i in indices)
+        sub = ForwardBank(dataclasses.replace(root.experiment, runs=runs), root.options, rtol=root.rtol,
+                          newton_tol=root.newton_tol, jit=root.jit)
+        sub._parent, sub._indices = root, indices
+        return sub
 
     def __len__(self):
         return len(self._models)

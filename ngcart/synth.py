@@ -65,8 +65,8 @@ def synthesize(experiment, truth, *, noise: float, seed: int = 0, options: MeshO
     if isinstance(truth, Biphasic):        # may hold effect objects that are not registered
         model = truth
     else:
-        kin, effects, values, _ = _structure(truth)
-        model = Biphasic(kin, effects, **values)
+        kin, effects, values, _, opts = _structure(truth)
+        model = Biphasic(kin, effects, options=opts, **values)
     runs = []
     for i, run in enumerate(experiment.runs):
         if times is not None:

@@ -1,4 +1,5 @@
-"""At its null value every effect reproduces the model without it (every protocol it applies to).
+"""At its null value every effect, in every form, reproduces the model without it (every protocol
+it applies to).
 
 The missing-effect ranking (ngcart.diagnosis) differentiates predictions at the null, so this is
 the contract the library rests on.  Each case runs the model without the effect (adaptive steps),
@@ -12,15 +13,17 @@ import numpy as np
 import pytest
 
 from effects_support import AREA, H, Biphasic, ramp_hold, rel_max, run
-from ngcart.effects import REGISTRY
+from ngcart.effects import REGISTRY, make_effect
 
 EFFECTS = sorted(n for n in REGISTRY if REGISTRY[n].__module__.startswith("ngcart.effects"))
+FORMS = [(n, f) for n in EFFECTS for f in (tuple(REGISTRY[n].forms) or (None,))]
 KINDS = ("confined-compression", "unconfined-compression")
 
 
-def null_values(name):
-    """The effect's switch parameters at their null; others at their defaults."""
-    return {p.name: p.null for p in REGISTRY[name].params if p.null is not None}
+def null_values(name, form=None):
+    """The parameters of the effect's form that have a null, at their null; others at their defaults."""
+    inst = make_effect(name, options={"form": form} if form else None)
+    return {p.name: p.null for p in inst.parameters() if p.null is not None}
 
 
 def history(control):
@@ -42,11 +45,12 @@ def base_run(kind, control, kinematics):
 @pytest.mark.parametrize("kinematics", ["small", "finite"])
 @pytest.mark.parametrize("control", ["displacement", "force"])
 @pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("effect", EFFECTS)
-def test_null_reproduces_model_without_effect(effect, kind, control, kinematics):
+@pytest.mark.parametrize("effect,form", FORMS)
+def test_null_reproduces_model_without_effect(effect, form, kind, control, kinematics):
     hist = history(control)
     ref = base_run(kind, control, kinematics)
-    model = Biphasic(kinematics, [effect], **null_values(effect))
+    model = Biphasic(kinematics, [effect], options={effect: {"form": form}} if form else None,
+                     **null_values(effect, form))
     _, got = run(model, hist, kind, control, times=GRID, layers=6)
     obs = (lambda tr: tr.force) if control == "displacement" else (lambda tr: tr.delta)
     # identical forms up to terms that are exactly zero at the null; the only difference left is

@@ -29,9 +29,14 @@ def cli(capsys, *argv):
 
 def test_builtin_effects_are_registered_with_unique_parameter_names():
     assert set(BUILTIN) <= set(REGISTRY)
+    every = [p.name for n in BUILTIN for p in REGISTRY[n].params]      # all forms of all effects
+    assert len(every) == len(set(every))
     params = catalog(BUILTIN)                    # raises if two effects share a name
-    assert len(params) == 3 + sum(len(REGISTRY[n].params) for n in BUILTIN)
+    assert len(params) == 3 + sum(len(make_effect(n).parameters()) for n in BUILTIN)
     assert {"depth_s", "M", "e0", "K", "g1", "tau1", "g2", "tau2"} <= set(params)
+    other = catalog(BUILTIN, {"depth_modulus": {"form": "legendre"}, "fibrils": {"form": "toe"},
+                              "strain_permeability": {"form": "holmes-mow"}})
+    assert {"depth_c1", "depth_c4", "fibre_toe", "perm_kappa"} <= set(other) and "depth_s" not in other
     linear = {n: REGISTRY[n].linear for n in BUILTIN}
     assert linear == {"depth_modulus": True, "fibrils": False, "strain_permeability": False,
                       "viscoelastic": True}

@@ -8,7 +8,15 @@ Register it with :func:`register` (also usable as a class decorator) to make it 
 
 Non-numerical settings (e.g. the fibre directions of ``fibrils``) are *options*: declared in the
 class attribute ``options`` (option name -> description), passed to the constructor as keyword
-arguments, and given in a model file as a table named after the effect, ``[model.fibrils]``.
+arguments, and given in a model file as a table named after the effect, ``[model.fibrils]``;
+:meth:`Effect.options_dict` returns them (what a model file needs to rebuild the instance).
+
+*Forms*: an effect whose law comes in several forms (e.g. the paper's depth profile or a
+Legendre series of log E) lists them in ``forms`` (form name -> the names of the parameters
+that form uses; the first is the default) and takes the option ``form``.
+:meth:`Effect.parameters` gives the parameters of the instance's form;
+:meth:`Effect.match_form` maps parameter values of one form onto another (what a "switch form"
+move of the measurement loop starts from).
 """
 from __future__ import annotations
 
@@ -43,6 +51,51 @@ class Effect:
     linear: ClassVar[bool] = True
     #: option name -> one-line description (non-numerical settings, constructor keywords)
     options: ClassVar[dict] = {}
+    #: form name -> names of the parameters it uses (first: the default); empty: one form
+    forms: ClassVar[dict] = {}
+    #: forms the measurement loop may add the effect in (default: every form)
+    addable_forms: ClassVar[tuple | None] = None
+    #: the instance's form (None: the default form, or no forms)
+    form: str | None = None
+
+    # -- forms and options ------------------------------------------------------------------
+    @classmethod
+    def default_form(cls) -> str | None:
+        return next(iter(cls.forms)) if cls.forms else None
+
+    @classmethod
+    def check_form(cls, form) -> str | None:
+        """``form`` (None: the default) as a valid form name, else InputError."""
+        if not cls.forms:
+            if form is not None:
+                raise InputError(f"effect '{cls.name}' has only one form", where=f"[model.{cls.name}] form",
+                                 fix="remove the form option")
+            return None
+        if form is None:
+            return cls.default_form()
+        if form not in cls.forms:
+            raise InputError(f"effect '{cls.name}' has no form {form!r}", where=f"[model.{cls.name}] form",
+                             fix="use " + " or ".join(f"'{f}'" for f in cls.forms))
+        return form
+
+    def parameters(self) -> tuple[Param, ...]:
+        """The parameters of this instance's form (all of ``params`` when there are no forms)."""
+        if not self.forms:
+            return self.params
+        names = self.forms[self.form or self.default_form()]
+        return tuple(p for p in self.params if p.name in names)
+
+    def options_dict(self) -> dict:
+        """The options that rebuild this instance (``make_effect(name, options=...)``); the
+        default form is left out."""
+        form = self.form or self.default_form()
+        return {} if form == self.default_form() else {"form": form}
+
+    def match_form(self, values: dict, form: str) -> tuple[dict, bool]:
+        """Values of ``form``'s parameters (and E, if it is rescaled) that reproduce this
+        instance's law given ``values``, and whether the match is exact (the new form nests
+        this one).  The default: no match (the loop then offers no switch to ``form``)."""
+        raise NotImplementedError
 
     def modulus(self, E, ctx: ModelContext):
         """Young's modulus field (MPa) given the base modulus E."""
@@ -130,18 +183,31 @@ def make_effect(name: str, *, file: str | None = None, options: dict | None = No
         raise InputError(e.problem, file=file, where=e.where or f"[model.{name}]", fix=e.fix) from None
 
 
-def catalog(effects=()) -> dict[str, Param]:
-    """Every parameter of the base model plus the named (or given) effects; names must be unique.
+def catalog(effects=(), options: dict | None = None) -> dict[str, Param]:
+    """Every parameter of the base model plus the named (or given) effects, each in its form
+    (``options``: effect name -> its options, e.g. ``{"depth_modulus": {"form": "legendre"}}``);
+    names must be unique.
 
     The catalog callable of :func:`ngcart.modelfile.load_model`; raises InputError for an unknown
     effect or a parameter name used twice.
     """
     out = dict(BASE_PARAMS)
     for e in effects:
-        cls = type(e) if isinstance(e, Effect) else REGISTRY.get(e) or type(make_effect(e))
-        for prm in cls.params:
+        inst = e if isinstance(e, Effect) else make_effect(e, options=(options or {}).get(e))
+        for prm in inst.parameters():
             if prm.name in out:
-                raise InputError(f"parameter name '{prm.name}' of effect '{cls.name}' is already used",
+                raise InputError(f"parameter name '{prm.name}' of effect '{inst.name}' is already used",
                                  fix="give every effect parameter a unique name")
             out[prm.name] = prm
     return out
+
+
+def instances(effects, options: dict | None = None) -> tuple[Effect, ...]:
+    """Effect instances from names (with their ``options``) or instances (kept as they are)."""
+    return tuple(e if isinstance(e, Effect) else make_effect(e, options=(options or {}).get(e))
+                 for e in effects)
+
+
+def options_of(effects) -> dict:
+    """effect name -> options of the given instances (only those with non-default options)."""
+    return {e.name: e.options_dict() for e in effects if isinstance(e, Effect) and e.options_dict()}

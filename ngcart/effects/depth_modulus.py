@@ -1,6 +1,7 @@
-"""``depth_modulus``: depth-dependent Young's modulus from the equilibrium local-strain profile.
+"""``depth_modulus``: depth-dependent Young's modulus, in two forms.
 
-Equation (paper Eq. 2 and Eq. 4; x = normalised depth, 0 at the articular surface, 1 at the bone)
+Form ``paper`` (default; the paper's Eq. 2 and Eq. 4; x = normalised depth, 0 at the articular
+surface, 1 at the bone), from the equilibrium local-strain profile:
 
     E(x) = E0 * (eps0 / eps(x))**s,     eps(x) = a exp(-b x) + c,
     eps0 = mean of eps(x) over the depth = a (1 - exp(-b))/b + c   (unless depth_eps0 > 0 is given)
@@ -12,16 +13,22 @@ eps(x), E0 is exactly the apparent (series) modulus of the whole layer: under a 
 stress the local strains are sigma/H(x) and their mean is sigma/H0, so E0 stays the "total apparent
 Young's modulus" the paper fitted.  The local strain measured through the depth of a confined
 specimen at equilibrium then reproduces the shape eps(x)/eps0 (tests/test_effects_depth_modulus.py).
+Default profile: the paper's Eq. 4, a = 0.462, b = 6.53, c = 0.0284, giving E(0)/E0 = 0.2019 and
+E(1)/E0 = 3.406 (paper Sec. 4: "0.20 and 3.4 times"); eps0 = 9.905 % (the paper: 9.90 %).
+The profile constants a, b, c are fixed inputs that the measurement loop may release (role
+"shape"); fit them to your own local-strain data with ``ngcart depth-profile STRAIN.csv`` (CSV
+columns ``depth [-],strain [-]``), which also draws a figure like the paper's Fig. 6.
 
-Default profile: the paper's Eq. 4, a = 0.462, b = 6.53, c = 0.0284, giving
-E(0)/E0 = 0.2019 and E(1)/E0 = 3.406 (paper Sec. 4: "0.20 and 3.4 times").  The paper quotes
-eps0 = 9.90 %; the mean of its Eq. 4 is a (1 - e^-b)/b + c = 9.905 %, consistent, so by default
-eps0 is computed as the mean (depth_eps0 = 0 means "use the mean of the profile").
+Form ``legendre``: any smooth gradient with few parameters, log E as a Legendre series in depth,
 
-The profile parameters are fixed inputs (``fixed=True``: not fitted unless listed in [fit] free);
-fit them to your own local-strain data with ``ngcart depth-profile STRAIN.csv`` (CSV columns
-``depth [-],strain [-]``, compressive strain positive), which prints a, b, c, eps0 and writes a
-figure like the paper's Fig. 6 (the strain profile and the resulting E(x)/E0).
+    E(x) = E0 * exp( sum_{i=1..4} c_i P_i(2 x - 1) ),
+
+P_i the Legendre polynomials on [-1, 1].  Every P_i (i >= 1) has zero mean over the depth, so E0
+is the geometric mean of E(x) and c_1 = 0 (null) is the homogeneous model.  Order 1 is exactly an
+exponential gradient (E(1)/E(0) = exp(2 c_1)); higher orders (c_2, c_3, c_4: role "order", fixed
+at 0 until the loop raises the order while that is significant) cover layered and S-shaped
+profiles and the paper's alike.  ``match_form`` projects one form onto the other (L2 over the
+depth) for the loop's "switch form" move.
 
 Source: ngcart's seed paper (FE of a cylindrical indenter sliding over cartilage), Sec. 2.4, 3.1
 (Eq. 2, 4), Sec. 4, Fig. 6; depth profiles from local strains as in Schinagl et al. 1997
@@ -57,36 +64,112 @@ def modulus_ratio(x, a=PAPER_PROFILE["a"], b=PAPER_PROFILE["b"], c=PAPER_PROFILE
     return (eps0 / (a * np.exp(-b * x) + c)) ** s
 
 
+#: highest order of the Legendre form
+LEGENDRE_ORDER = 4
+
+
+def legendre(n: int, t):
+    """P_n(t) by Bonnet's recurrence (works on floats, numpy arrays and NGSolve CFs)."""
+    if n == 0:
+        return 1.0 + 0 * t
+    p0, p1 = 1.0 + 0 * t, t
+    for k in range(1, n):
+        p0, p1 = p1, ((2 * k + 1) * t * p1 - k * p0) / (k + 1)
+    return p1
+
+
+def legendre_log_ratio(x, coefficients):
+    """log(E(x)/E0) of the Legendre form (numpy): sum_i c_i P_i(2 x - 1), i = 1, 2, ..."""
+    t = 2 * np.asarray(x, float) - 1
+    return sum(c * legendre(i, t) for i, c in enumerate(coefficients, start=1))
+
+
+#: Gauss-Legendre nodes and weights on [0, 1] for projecting log-modulus profiles
+_XG, _WG = (lambda z, w: ((z + 1) / 2, w / 2))(*np.polynomial.legendre.leggauss(64))
+
+
 @register
 class DepthModulus(Effect):
-    """Depth-dependent Young's modulus E(x) = E0 (eps0/eps(x))^s, eps(x) = a exp(-b x) + c [paper Eq. 2, 4].
+    """Depth-dependent Young's modulus: E0 (eps0/eps(x))^s [paper Eq. 2, 4] or E0 exp(sum c_i P_i(2x-1)).
 
-    x: normalised depth (0 surface, 1 bottom); s: strength (0 = homogeneous, 1 = paper);
-    eps0: mean of eps(x) unless depth_eps0 > 0 is given.
+    x: normalised depth (0 surface, 1 bottom).  Form "paper": s strength (0 = homogeneous, 1 =
+    paper), eps(x) = a exp(-b x) + c, eps0 its mean unless depth_eps0 > 0.  Form "legendre":
+    log E as a Legendre series of order 1-4 (c_1 null 0; c_2.. raised by the loop).
     """
 
     name = "depth_modulus"
     params = (
         Param("depth_s", 1.0, "dimensionless", (-2.0, 3.0), null=0.0,
               description="strength of the depth dependence (0 homogeneous, 1 paper Eq. 2)"),
-        Param("depth_a", PAPER_PROFILE["a"], "dimensionless", (0.0, 10.0), fixed=True,
+        Param("depth_a", PAPER_PROFILE["a"], "dimensionless", (0.0, 10.0), fixed=True, role="shape",
+              label="release the profile amplitude a",
               description="local-strain profile eps(x) = a exp(-b x) + c: amplitude a"),
-        Param("depth_b", PAPER_PROFILE["b"], "dimensionless", (1e-3, 100.0), fixed=True,
+        Param("depth_b", PAPER_PROFILE["b"], "dimensionless", (1e-3, 100.0), fixed=True, role="shape",
+              label="release the profile decay rate b",
               description="local-strain profile: decay rate b (per thickness)"),
-        Param("depth_c", PAPER_PROFILE["c"], "dimensionless", (1e-6, 1.0), fixed=True,
+        Param("depth_c", PAPER_PROFILE["c"], "dimensionless", (1e-6, 1.0), fixed=True, role="shape",
+              label="release the deep-zone strain c",
               description="local-strain profile: deep-zone strain c"),
         Param("depth_eps0", 0.0, "dimensionless", (0.0, 1.0), fixed=True,
               description="reference strain eps0 of E(x) (0: the mean of the profile)"),
-    )
+    ) + tuple(
+        Param(f"depth_c{i}", 0.0, "dimensionless", (-5.0, 5.0), null=0.0,
+              role="switch" if i == 1 else "order", order=i, fixed=i > 1,
+              label=f"raise the order of log E(depth) to {i}",
+              description=f"Legendre form: coefficient of P_{i}(2x - 1) in log(E/E0)")
+        for i in range(1, LEGENDRE_ORDER + 1))
+    forms = {"paper": ("depth_s", "depth_a", "depth_b", "depth_c", "depth_eps0"),
+             "legendre": tuple(f"depth_c{i}" for i in range(1, LEGENDRE_ORDER + 1))}
+    options = {"form": 'law of E(depth): "paper" (Eq. 2, 4; default) or "legendre" '
+                       '(log E as a Legendre series in depth)'}
     linear = True
+
+    def __init__(self, form: str | None = None):
+        self.form = self.check_form(form)
 
     def modulus(self, E, ctx):
         P = ctx.P
+        if self.form == "legendre":
+            t = 2 * ctx.depth - 1
+            return E * exp(sum(P[f"depth_c{i}"] * legendre(i, t) for i in range(1, LEGENDRE_ORDER + 1)))
         a, b, c, s = P["depth_a"], P["depth_b"], P["depth_c"], P["depth_s"]
         mean = a * (1 - exp(-b)) / b + c
         eps0 = IfPos(P["depth_eps0"], P["depth_eps0"], mean)
         eps = a * exp(-b * ctx.depth) + c
         return E * (eps0 / eps) ** s
+
+    def log_ratio(self, values: dict, x) -> np.ndarray:
+        """log(E(x)/E0) of this form at ``values`` (numpy)."""
+        if self.form == "legendre":
+            return legendre_log_ratio(x, [values[f"depth_c{i}"] for i in range(1, LEGENDRE_ORDER + 1)])
+        return np.log(modulus_ratio(x, values["depth_a"], values["depth_b"], values["depth_c"],
+                                    values["depth_s"], values["depth_eps0"]))
+
+    def match_form(self, values: dict, form: str) -> tuple[dict, bool]:
+        """The L2(depth) projection of log E(x) onto the other form: onto E0' exp(c_1 P_1) for
+        "legendre" (the order the switch starts from), onto E0' (eps0/eps(x))^s with the current
+        profile constants for "paper"."""
+        f = self.log_ratio(values, _XG)
+        if form == "legendre":
+            c0 = float(_WG @ f)
+            c1 = 3 * float(_WG @ (f * (2 * _XG - 1)))
+            out = {f"depth_c{i}": 0.0 for i in range(1, LEGENDRE_ORDER + 1)}
+            out.update(E=values["E"] * math.exp(c0), depth_c1=c1)
+            return out, False
+        if form == "paper":
+            a = values.get("depth_a", PAPER_PROFILE["a"])
+            b = values.get("depth_b", PAPER_PROFILE["b"])
+            c = values.get("depth_c", PAPER_PROFILE["c"])
+            eps0 = values.get("depth_eps0", 0.0)
+            g = np.log(modulus_ratio(_XG, a, b, c, 1.0, eps0))
+            gm, fm = float(_WG @ g), float(_WG @ f)
+            s = float(_WG @ ((f - fm) * (g - gm))) / float(_WG @ ((g - gm) ** 2))
+            return {"E": values["E"] * math.exp(fm - s * gm), "depth_s": s, "depth_a": a, "depth_b": b,
+                    "depth_c": c, "depth_eps0": eps0}, False
+        raise NotImplementedError(form)
+
+    def __repr__(self):
+        return f"DepthModulus(form={self.form!r})"
 
 
 # ---------------------------------------------------------------------------------------------

@@ -35,6 +35,18 @@ w = 1e-3 gains only ~10 %; but the 0.5 N/mm slide, depth 5 % of the thickness, 1
 1050 -> 966 iterations, depth +1.1 %).  Choose w well below the working fibre strains and
 compare with w = 0: at 0.1 % strain w = 1e-2 would halve the fibre stiffness.
 
+Form ``toe`` (a toe region, after FEBio's fiber-pow-linear: a power law near zero fibre strain,
+linear beyond, C1 at the end of the toe; here written in the fibre strain e = <e_a>_+): the
+fibre stress is
+
+    s(e) = K (e_t/beta) (e/e_t)^beta           for e < e_t,
+    s(e) = K (e - e_t (beta - 1)/beta)          for e >= e_t,
+
+e_t = ``fibre_toe`` (null 0: the linear law; role "form", so the loop releases it as a nested
+change of form), beta = option ``toe_exponent`` (default 2).  With beta = 2 this is exactly the
+stress of fibres recruited with slack strains spread uniformly over [0, e_t].  The energy is
+the integral of s (psi_a = K e_t^2 (e/e_t)^(beta+1) / (beta (beta+1)) in the toe).
+
 Checks (tests/test_effects_fibrils.py): unconfined compression of a plug matches the transversely
 isotropic closed form with E_f = K (instantaneous modulus 3 mu + K/2, equilibrium
 H_A - 2 lam^2/(2 lam + 2 mu + K)); in confined compression the lateral strain is zero and the
@@ -56,7 +68,7 @@ from __future__ import annotations
 
 import math
 
-from ngsolve import CF, IfPos, sqrt
+from ngsolve import CF, IfPos, exp, log, sqrt
 
 from ..errors import InputError
 from ..parameters import Param
@@ -107,6 +119,17 @@ def _smoothing_width(w) -> float:
     return w
 
 
+def _power(x, p: float):
+    """x^p for x >= 0 as a CF whose derivatives stay finite at x = 0 (whole p by products;
+    otherwise exp(p ln x), switched to 0 at x = 0)."""
+    if float(p).is_integer():
+        out = x
+        for _ in range(int(p) - 1):
+            out = out * x
+        return out
+    return IfPos(x, exp(p * log(IfPos(x, x, 1.0))), 0.0)
+
+
 @register
 class Fibrils(Effect):
     """Tension-only fibrils psi = K/2 sum_a <e_a>_+^2, e_a = a.eps.a or |F a| - 1 [paper Fig. 4, Table 1].
@@ -120,20 +143,53 @@ class Fibrils(Effect):
     params = (
         Param("K", 3.5, "stress", (0.0, 1e4), null=0.0,
               description="tension-only fibre modulus (per direction; paper's spring stiffness)"),
+        Param("fibre_toe", 0.0, "dimensionless", (0.0, 0.2), null=0.0, role="form", fixed=True,
+              label="a toe region of the fibre law",
+              description="toe form: fibre strain e_t at the end of the toe region (0: linear law)"),
     )
+    forms = {"linear": ("K",), "toe": ("K", "fibre_toe")}
+    addable_forms = ("linear",)
     linear = False
     options = {"directions": 'fibre directions: names ("x", "y", "hoop"/"z") or vectors; '
                              'default ["x", "y", "hoop"]',
                "smoothing": "strain width w of the smoothed switch (e + sqrt(e^2 + w^2))/2; "
-                            "default 0 (the paper's sharp tension-only law)"}
+                            "default 0 (the paper's sharp tension-only law)",
+               "form": '"linear" (default) or "toe" (power-law toe region up to fibre_toe)',
+               "toe_exponent": "exponent beta of the toe's stress (e/e_t)^beta; default 2"}
 
-    def __init__(self, directions=DEFAULT_DIRECTIONS, smoothing: float = 0.0):
+    def __init__(self, directions=DEFAULT_DIRECTIONS, smoothing: float = 0.0, form: str | None = None,
+                 toe_exponent: float = 2.0):
         if isinstance(directions, str) or not len(directions):
             raise InputError(f"directions must be a non-empty list, got {directions!r}",
                              where="directions", fix='write directions = ["x", "y", "hoop"]')
         self.directions = tuple(directions)
         self.vectors = tuple(unit_direction(d) for d in self.directions)
         self.smoothing = _smoothing_width(smoothing)
+        self.form = self.check_form(form)
+        try:
+            self.toe_exponent = float(toe_exponent)
+        except (TypeError, ValueError):
+            self.toe_exponent = math.nan
+        if not (math.isfinite(self.toe_exponent) and 1.0 < self.toe_exponent <= 10.0):
+            raise InputError(f"toe_exponent {toe_exponent!r} is not a number in (1, 10]",
+                             where="[model.fibrils] toe_exponent",
+                             fix="use e.g. toe_exponent = 2 (fibres recruited uniformly over the toe)")
+
+    def options_dict(self) -> dict:
+        out = super().options_dict()
+        if self.directions != DEFAULT_DIRECTIONS:
+            out["directions"] = [d if isinstance(d, str) else list(d) for d in self.directions]
+        if self.smoothing:
+            out["smoothing"] = self.smoothing
+        if self.toe_exponent != 2.0:
+            out["toe_exponent"] = self.toe_exponent
+        return out
+
+    def match_form(self, values: dict, form: str) -> tuple[dict, bool]:
+        """linear -> toe is nested: the toe strain 0 is the linear law."""
+        if form == "toe" and self.form == "linear":
+            return {"K": values["K"], "fibre_toe": 0.0}, True
+        raise NotImplementedError(form)
 
     def tension(self, e):
         """The tension part of the fibre strain: <e>_+, or s_w(e) when smoothed."""
@@ -146,9 +202,20 @@ class Fibrils(Effect):
         K = ctx.P["K"]
         psi = 0
         for a in self.vectors:
-            psi = psi + self.tension(kin.fibre_strain(CF(a))) ** 2
-        return 0.5 * K * psi
+            e = self.tension(kin.fibre_strain(CF(a)))
+            psi = psi + (self.toe_energy(e, ctx.P["fibre_toe"]) if self.form == "toe" else 0.5 * e ** 2)
+        return K * psi
+
+    def toe_energy(self, e, et):
+        """psi_a / K of the toe form for the tension part e >= 0 (module doc)."""
+        b = self.toe_exponent
+        toe_end = IfPos(e - et, et, e)                     # min(e, e_t): the toe term never overflows
+        scale = IfPos(et - 1e-12, et, 1e-12)
+        toe = et * et / (b * (b + 1)) * _power(toe_end / scale, b + 1)
+        lin = 0.5 * (e - et * (b - 1) / b) ** 2 + et * et * (1 / (b * (b + 1)) - 1 / (2 * b * b))
+        return IfPos(e - et, lin, toe)
 
     def __repr__(self):
         extra = f", smoothing={self.smoothing!r}" if self.smoothing else ""
+        extra += f", form={self.form!r}" if self.form != "linear" else ""
         return f"Fibrils(directions={list(self.directions)!r}{extra})"

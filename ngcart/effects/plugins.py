@@ -79,15 +79,19 @@ def describe(names=None) -> str:
         for prm in cls.params:
             bounds = f"[{_num(prm.bounds[0])}, {_num(prm.bounds[1])}]"
             null = _num(prm.null) if prm.null is not None else "-"
-            notes = ", ".join(x for x in ("fixed" if prm.fixed else "", "log" if prm.log else "") if x)
+            role = {"order": f"order {prm.order}", "form": "form", "shape": "releasable"}.get(prm.role, "")
+            notes = ", ".join(x for x in ("fixed" if prm.fixed else "", "log" if prm.log else "", role) if x)
             desc = prm.description + (f" ({notes})" if notes else "")
             lines.append(f"    {prm.name:<12} {_num(prm.default):>10} {prm.unit:<12} {bounds:<22} "
                          f"{null:>6}  {desc}")
+        for i, (form, names) in enumerate(cls.forms.items()):
+            lines.append(f"    form {form}{' (default)' if i == 0 else ''}: {', '.join(names)}")
         for opt, text in cls.options.items():
             lines.append(f"    option {opt}: {text}")
         lines.append("")
     lines.append("null: the value that switches the effect off (the model without it); '-': no null "
-                 "(e.g. a time constant, inactive when its g is 0).")
+                 "(e.g. a time constant, inactive when its g is 0).  The measurement loop may also "
+                 "raise an order (order k), switch a form, or release a releasable constant.")
     lines.append("Use them in a model file: [model] effects = [\"depth_modulus\", ...], values in "
                  "[parameters]; your own effects: [model] plugins = [\"my_effect.py\"].")
     return "\n".join(lines)

@@ -1,6 +1,6 @@
-"""``strain_permeability``: compaction effect on the permeability (paper Eq. 3, after Li et al.).
+"""``strain_permeability``: compaction effect on the permeability, in two forms.
 
-Equation
+Form ``exponential`` (default; paper Eq. 3, after Li et al.)
 
     k = k0 exp(M (e - e0)/(1 + e0)) = k0 exp(M (J - 1))            (finite strain)
     k = k0 exp(M tr eps)                                           (small strain)
@@ -12,6 +12,15 @@ coefficient (null 0: constant permeability k0); the initial void ratio ``e0`` (d
 compression give k/k0 = exp(-2.66) = 0.070, the paper's 2.0e-15 from 29.43e-15 m^4/(N s).
 
 Note: this is the paper's law, not FEBio's ``perm-exp-iso`` (k0 exp(M (J - 1)/(J - phi0))).
+
+Form ``holmes-mow`` (Holmes & Mow 1990, J Biomech 23:1145; FEBio's ``perm-Holmes-Mow``)
+
+    k = k0 ((J - phi0)/(1 - phi0))^kappa exp(M (J^2 - 1)/2),     phi0 = 1/(1 + e0)
+
+(J = 1 + tr eps in small strain), the solid volume fraction phi0 from the void ratio e0; M and
+kappa (``perm_kappa``) null 0.  It does not nest the exponential form: the two agree to first
+order in J - 1 when M_exp = M + kappa/(1 - phi0) (``match_form``), and differ in the curvature of
+log k(J), which only large compactions reveal.
 
 Kinematics: use ``kinematics = "finite"`` with the paper's values (M = 38; the paper ran ABAQUS
 with NLGEOM).  In small strain nothing keeps tr eps above -1: at a drained surface the
@@ -25,12 +34,13 @@ the pores have not closed (vol > -e0/(1 + e0) = -0.8 for e0 = 4), and raises
 strain.  The check lives in :meth:`StrainPermeability.residual` (an ``on_accept`` callback).
 
 Source: the seed paper, Eq. (3) and Table 1 (M = 38, e0 = 4.0); Lai & Mow 1980 (Biorheology
-17:111) exponential strain-dependent permeability; Li et al. 1999 (Clin Biomech 14:673).
+17:111) exponential strain-dependent permeability; Li et al. 1999 (Clin Biomech 14:673);
+Holmes & Mow 1990 (J Biomech 23:1145) and FEBio's FEPermHolmesMow.
 """
 from __future__ import annotations
 
 import numpy as np
-from ngsolve import ET, VOL, IntegrationRule, exp
+from ngsolve import ET, VOL, IfPos, IntegrationRule, exp, log
 
 from ..errors import SolverError
 from ..parameters import Param
@@ -39,10 +49,11 @@ from .base import Effect, register
 
 @register
 class StrainPermeability(Effect):
-    """Compaction effect on permeability k = k0 exp(M (J - 1)) (tr eps in small strain) [paper Eq. 3].
+    """Compaction effect on permeability k = k0 exp(M (J - 1)) [paper Eq. 3] or Holmes-Mow.
 
     M: compaction coefficient (null 0); e0: initial void ratio (input; the run stops if the void
-    ratio e = e0 + (1 + e0)(J - 1) reaches 0 anywhere).
+    ratio e = e0 + (1 + e0)(J - 1) reaches 0 anywhere); form "holmes-mow":
+    k0 ((J - phi0)/(1 - phi0))^kappa exp(M (J^2 - 1)/2), phi0 = 1/(1 + e0).
     """
 
     name = "strain_permeability"
@@ -51,11 +62,35 @@ class StrainPermeability(Effect):
               description="compaction coefficient of k = k0 exp(M (J - 1)) (paper Eq. 3)"),
         Param("e0", 4.0, "dimensionless", (1e-3, 1e3), fixed=True,
               description="initial void ratio (fluid volume / solid volume), 4.0 = 80 % fluid"),
+        Param("perm_kappa", 0.0, "dimensionless", (0.0, 50.0), null=0.0,
+              description="Holmes-Mow form: exponent kappa of ((J - phi0)/(1 - phi0))^kappa"),
     )
+    forms = {"exponential": ("M", "e0"), "holmes-mow": ("M", "e0", "perm_kappa")}
+    addable_forms = ("exponential",)
+    options = {"form": 'law of k(J): "exponential" (paper Eq. 3; default) or "holmes-mow"'}
     linear = False
 
+    def __init__(self, form: str | None = None):
+        self.form = self.check_form(form)
+
     def permeability(self, k, kin, ctx):
-        return k * exp(ctx.P["M"] * kin.vol)
+        P = ctx.P
+        if self.form == "holmes-mow":
+            J = 1 + kin.vol
+            phi0 = 1 / (1 + P["e0"])
+            ratio = (J - phi0) / (1 - phi0)
+            ratio = IfPos(ratio - 1e-8, ratio, 1e-8)          # closed pores: VoidRatioCheck stops the run
+            return k * exp(P["perm_kappa"] * log(ratio) + P["M"] * (J * J - 1) / 2)
+        return k * exp(P["M"] * kin.vol)
+
+    def match_form(self, values: dict, form: str) -> tuple[dict, bool]:
+        """First-order agreement of log k at J = 1: M_exp = M_HM + kappa/(1 - phi0)."""
+        phi0 = 1 / (1 + values["e0"])
+        if form == "holmes-mow" and self.form == "exponential":
+            return {"M": values["M"], "perm_kappa": 0.0, "e0": values["e0"]}, False
+        if form == "exponential" and self.form == "holmes-mow":
+            return {"M": values["M"] + values["perm_kappa"] / (1 - phi0), "e0": values["e0"]}, False
+        raise NotImplementedError(form)
 
     def residual(self, fc):
         fc.on_accept(VoidRatioCheck(fc))

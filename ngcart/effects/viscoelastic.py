@@ -1,4 +1,4 @@
-"""``viscoelastic``: flow-independent viscoelasticity of the solid matrix (two relaxation branches).
+"""``viscoelastic``: flow-independent viscoelasticity of the solid matrix (one or two relaxation branches).
 
 The paper lists intrinsic (flow-independent) viscoelasticity among the effects its model lacks.
 Quasi-linear viscoelasticity of the drained solid with the reduced relaxation function
@@ -20,9 +20,10 @@ linearly over a step:
 
 The residual gets int sum_i h_i^n : delta E dV (delta E = sym(F^T Grad v) or eps(v)).
 
-Branches: two, (g1, tau1) and (g2, tau2); both g null 0 (g2 defaults to 0, so one branch is on
-when the effect is added).  tau has no null (a branch is off when its g is 0).  Fibril and other
-effect stresses are elastic (not relaxed).
+Branches: (g1, tau1) is the effect (g1 null 0: adding the effect adds one branch); the second
+branch (g2, tau2) is a separate, later move of the measurement loop ("raise the order": g2 has
+role "order", fixed at 0 until released).  tau has no null (a branch is off when its g is 0).
+Fibril and other effect stresses are elastic (not relaxed).
 
 Implementation: one L2 field of order 2k per branch (``FormContext.history_field``) stores
 h_i^{n-1}; after an accepted step it is overwritten with the projection of h_i^n computed from
@@ -54,6 +55,8 @@ from ..parameters import Param
 from .base import Effect, register
 
 NBRANCH = 2
+#: relaxation times (s) the loop's score test tries for a branch being added (sup-score test)
+TAU_SCAN = (1.0, 3.0, 10.0, 30.0, 100.0, 300.0)
 
 
 def elastic_stress(model, kin, ctx):
@@ -86,20 +89,22 @@ def _factor(x):
 
 @register
 class Viscoelastic(Effect):
-    """Flow-independent viscoelastic solid, G(t) = 1 + g1 e^(-t/tau1) + g2 e^(-t/tau2) (QLV, Simo 1987).
+    """Flow-independent viscoelastic solid, G(t) = 1 + g1 e^(-t/tau1) [+ g2 e^(-t/tau2)] (QLV, Simo 1987).
 
-    g1, g2: relative stiffness of the branches (null 0); tau1, tau2: relaxation times.
+    g1: relative stiffness of the branch (null 0); tau1: its relaxation time; the second branch
+    (g2, tau2) is off (g2 = 0, fixed) unless released.
     """
 
     name = "viscoelastic"
     params = (
-        Param("g1", 1.0, "dimensionless", (0.0, 100.0), null=0.0,
+        Param("g1", 1.0, "dimensionless", (0.0, 100.0), null=0.0, order=1,
               description="viscoelastic branch 1: relative stiffness (instantaneous/elastic - 1)"),
-        Param("tau1", 10.0, "time", (1e-6, 1e8), log=True,
+        Param("tau1", 10.0, "time", (1e-6, 1e8), log=True, order=1, scan=TAU_SCAN,
               description="viscoelastic branch 1: relaxation time"),
-        Param("g2", 0.0, "dimensionless", (0.0, 100.0), null=0.0,
+        Param("g2", 0.0, "dimensionless", (0.0, 100.0), null=0.0, role="order", order=2, fixed=True,
+              label="a second relaxation branch",
               description="viscoelastic branch 2: relative stiffness (0: off)"),
-        Param("tau2", 100.0, "time", (1e-6, 1e8), log=True,
+        Param("tau2", 100.0, "time", (1e-6, 1e8), log=True, order=2, fixed=True, scan=TAU_SCAN,
               description="viscoelastic branch 2: relaxation time"),
     )
     linear = True

@@ -68,7 +68,8 @@ def plot_diagnosis(dx, out, top: int = 3) -> list[Path]:
     signatures (the change each effect would make after the fitted parameters re-adjust)."""
     from matplotlib.figure import Figure
 
-    from .diagnosis import PHASES, format_p, phase_labels
+    from .diagnosis import PHASES, phase_labels
+    from .stats import format_p
     fit = dx.fit
     names = PHASES[fit.experiment.test.control]
     shades = ("#fde2c8", "#dbe9f6", "#e5f2dc", "#eeeeee")
@@ -92,10 +93,10 @@ def plot_diagnosis(dx, out, top: int = 3) -> list[Path]:
                 continue
             if c.feasible:
                 ax.plot(t, c.signature[i] / fit.noise, "-", lw=1.6,
-                        label=f"{c.rank}. {c.effect} (p = {format_p(c.p_value, c.log10_p)})")
+                        label=f"{c.rank}. {c.name} (p = {format_p(c.p_value, c.log10_p)})")
             else:
                 ax.plot(t, c.signature_free[i] / fit.noise, "--", lw=1.2,
-                        label=f"{c.rank}. {c.effect} (wrong sign: not feasible)")
+                        label=f"{c.rank}. {c.name} (wrong sign: not feasible)")
         ax.axhline(0, color="0.4", lw=0.8)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("residual / noise")
@@ -125,7 +126,11 @@ def plot_stages(imp, out) -> list[Path]:
     from matplotlib.ticker import FormatStrFormatter
     ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
     ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
-    ax.set_xticks(x, ["base"] + [f"+ {s.added}" for s in stages[1:]], rotation=15, fontsize="small")
+    ax.set_xticks(x, ["base"] + [s.move.name for s in stages[1:]], rotation=15, fontsize="x-small")
+    held = [s.held_out.rms_over_noise if s.held_out is not None else None for s in stages]
+    hx = [i for i, v in enumerate(held) if v is not None and np.isfinite(v)]
+    if hx:
+        ax.plot(hx, [held[i] for i in hx], "^", mfc="none", color="C2", label="held out (leave one run out)")
     ax.set_ylabel("rms / noise")
     ax.set_title(f"improve: verdict {imp.verdict}")
     for i, s in enumerate(stages):
@@ -161,3 +166,39 @@ def plot_stages(imp, out) -> list[Path]:
         ax.set_xlabel("time [s]")
     paths.append(_save(fig, Path(out) / "improve_fits.png"))
     return paths
+
+
+def plot_discrepancy(imp, out) -> list[Path]:
+    """improve ending in "discrepancy": the final model's residual / sigma per run with its
+    running mean (the shape of what no move explains) and the phases that carry it."""
+    from matplotlib.figure import Figure
+
+    from .diagnosis import PHASES, phase_labels
+    fit = imp.final.fit
+    names = PHASES[fit.experiment.test.control]
+    nrun = len(fit.times)
+    fig = Figure(figsize=(7.5, 2.6 * nrun + 0.8), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(nrun, 1, squeeze=False)[:, 0])
+    for ax, run, t, m, p in zip(axes, fit.experiment.runs, fit.times, fit.measured, fit.prediction):
+        r = (m - p) / fit.noise
+        w = max(3, r.size // 20) | 1
+        mean = np.convolve(r, np.ones(w) / w, mode="same")
+        lab = phase_labels(run.history, t, p)
+        s = _thin(t.size)
+        ax.plot(t[s], r[s], ".", ms=2.5, color="0.5", label="residual (data - final model)")
+        ax.plot(t, mean, "-", color="C3", lw=1.8, label=f"running mean ({w} samples)")
+        ax.axhline(0, color="k", lw=0.8)
+        for k, name in enumerate(names):
+            sel = lab == k
+            if np.any(sel):
+                rms = float(np.sqrt(np.mean(r[sel] ** 2)))
+                ax.annotate(f"{name}: {rms:.2f}", (float(np.median(t[sel])), 0), fontsize="x-small",
+                            textcoords="offset points", xytext=(0, 12), ha="center", color="C0")
+        ax.set_ylabel("residual / noise")
+        ax.set_title(f"{run.name}: rms/noise {np.sqrt(np.mean(r ** 2)):.2f}", fontsize="small")
+        _time_axis(ax, run)
+    axes[0].legend(fontsize="x-small")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"discrepancy of {', '.join(fit.effects) or 'the base model'}: what no move explains",
+                 fontsize="small")
+    return [_save(fig, Path(out) / "improve_discrepancy.png")]

@@ -1,59 +1,114 @@
-"""The loop: diagnose -> add the best effect -> refit, until nothing significant is left.
+"""The loop: diagnose -> take the best identifiable move -> refit, until nothing identifiable is left.
 
     imp = improve(experiment, model)      # model: ModelSpec or Biphasic (the base model)
     print(imp.report());  imp.write(out)  # improve.json, final_model.toml, figures
 
-Stage 0 fits the given model.  Each further stage refits with the best significant candidate of
-the last diagnosis and with every other significant one whose predicted chi^2 drop is at least
-half the best's (the score test ranks by a linearisation; close contenders are decided by the
-refit), going down the ranking while none lowers AIC (at most ``max_tries`` refits; an added
-effect starts at the score test's linearised estimate).  Once a refit leaves only noise (its
-diagnosis says "noise"), a contender with more free parameters is not refitted: at the noise
-floor it could lower AIC only by fitting noise (k superfluous parameters lower chi^2 by about k,
-less than the 2k AIC charges), and such refits are the slowest (measured: fibrils hidden in
-indentation reach rms/noise 0.91; the viscoelastic contender's refit ran at ~8 min per
-evaluation and was stopped unfinished).
-The lowest AIC wins; alternatives within 10 in AIC are reported as not separated by the data.
-The loop stops when the verdict is "noise" or "unexplained", when no candidate lowers AIC, or
-after ``max_stages``.
+Stage 0 fits the given model.  Each further stage refits with the significant moves of the last
+diagnosis (:mod:`ngcart.moves`: add an effect, raise an order, release a shape constant, switch a
+form) in the order of their p-values, at most ``max_tries``, until one passes the gate and the
+next is not competitive (its score statistic below half the passing one's).  Every refit goes
+through the identifiability gate (:mod:`ngcart.gate`: likelihood-ratio test, confidence
+intervals of the new parameters, correlations, and the leave-one-run-out error of
+:mod:`ngcart.crossval`).  Among the moves that pass, the lowest AIC wins — unless a move of
+*another effect* also passes within ``AMBIGUOUS_AIC`` and predicts the held-out runs about as
+well: then the stage is *ambiguous*, nothing is added, and both are reported with what would
+separate them.  Once a refit leaves only noise, a contender with more free parameters is not
+refitted (at the noise floor it could lower AIC only by fitting noise), nor another form of the
+same effect (the answer "this effect" stands; forms that tie at the noise floor are not
+identifiable).
 
-Acceptance: an added effect is kept only if its stage, or a later one, brings rms/noise to at
-most ``far`` (default 2): a library effect that absorbs part of a misfit but leaves it far above
-the noise is a wrong mechanism mimicking the right one, and keeping it would blur the residual
-signature the user needs.  The final model is the last stage that passes; if that is not the
-last stage, the verdict is "unexplained".
+The end is one of three honest answers:
+  noise        the residual is consistent with the noise; the moves taken are the answer;
+  discrepancy  the residual stays systematic and no move passes the gate: where it lives (runs
+               and phases), its shape (figure), the best move that failed and why; the model's
+               effects and that move's effect are the neighbourhood to look in;
+  ambiguous    two moves of different effects explain the data equally well.
+Acceptance: a move is kept only if its stage, or a later one, brings rms/noise to at most ``far``
+(default 2); beyond that last stage the moves absorb part of a misfit they do not explain, are
+not accepted, and the verdict is "discrepancy".
 """
 from __future__ import annotations
 
-import re
+import math
 import time
 from dataclasses import dataclass, field
 
-from .diagnosis import ALPHA, diagnose
+from .crossval import leave_one_run_out
+from .diagnosis import ALPHA, diagnose, where
 from .errors import SolverError
 from .fitting import fit as _fit
+from .gate import check as gate_check
+from .modelfile import ModelSpec
+from .moves import free_after
 
 FAR = 2.0
-#: a candidate whose predicted chi^2 drop is at least this fraction of the best one's is refitted too
+#: a move whose score statistic is at least this fraction of a passing one's is refitted too
 COMPETITIVE = 0.5
-#: alternatives closer than this in AIC are reported as not separated by the data (Burnham & Anderson)
+#: passing moves of different effects closer than this in AIC (and in held-out chi^2) are not
+#: separated by the data (Burnham & Anderson's "substantial support" range)
 AMBIGUOUS_AIC = 10.0
+#: a move with a scanned nuisance (a relaxation time) is refitted from every scan point whose
+#: score statistic is at least this fraction of the best one's, and the lowest chi^2 is kept: the
+#: refit's landscape in such a nuisance has several basins
+MULTISTART = 0.75
+#: verdicts of the loop
+VERDICTS = ("noise", "discrepancy", "ambiguous")
+
+
+@dataclass(eq=False)
+class Trial:
+    """One refit after a move: the scored move, the refit (None if it failed), the gate."""
+
+    candidate: object
+    fit: object = None
+    gate: object = None
+    held_out: object = None
+    error: str | None = None
+    skipped: str | None = None
+    provisional: bool = False           # only the held-out check failed while the misfit is systematic
+
+    @property
+    def passed(self) -> bool:
+        return self.gate is not None and (self.gate.passed or self.provisional)
+
+    def to_dict(self) -> dict:
+        c = self.candidate
+        out = {"move": c.move.to_dict(), "score_p_value": c.p_value,
+               "predicted_rms_over_noise": c.predicted_rms_over_noise}
+        if self.fit is not None:
+            out.update(rms_over_noise=self.fit.rms_over_noise, aic=self.fit.aic,
+                       parameters={n: self.fit.values[n] for n in self.fit.free})
+        if self.gate is not None:
+            out["gate"] = self.gate.to_dict()
+            out["provisional"] = self.provisional
+        if self.error:
+            out["error"] = self.error
+        if self.skipped:
+            out["skipped"] = self.skipped
+        return out
 
 
 @dataclass(eq=False)
 class Stage:
     fit: object
     diagnosis: object
-    added: str | None = None
-    predicted: float | None = None     # rms/noise predicted by the previous diagnosis
-    p_value: float | None = None
+    trial: Trial | None = None          # the move that made this stage (None: stage 0)
+    held_out: object = None             # leave-one-run-out of this stage's fit
     accepted: bool = True
-    alternatives: list = field(default_factory=list)   # other refits that also lowered AIC
+    tried: list = field(default_factory=list)       # the other refits of the step to this stage
 
     @property
-    def ambiguous(self) -> list:
-        """Alternatives within AMBIGUOUS_AIC of the chosen effect: the data do not separate them."""
-        return [a for a in self.alternatives if a["delta_aic"] < AMBIGUOUS_AIC]
+    def move(self):
+        return self.trial.candidate.move if self.trial else None
+
+    @property
+    def added(self) -> str | None:
+        """The effect the move concerns (a move on an effect already in the model names it too)."""
+        return self.move.effect if self.move else None
+
+    @property
+    def predicted(self) -> float | None:
+        return self.trial.candidate.predicted_rms_over_noise if self.trial else None
 
     @property
     def effects(self) -> list:
@@ -61,15 +116,20 @@ class Stage:
 
     def to_dict(self) -> dict:
         f = self.fit
-        return {"effects": self.effects, "added": self.added, "accepted": self.accepted,
-                "rms_over_noise": f.rms_over_noise, "predicted_rms_over_noise": self.predicted,
-                "p_value": self.p_value, "chi2": f.chi2, "aic": f.aic, "bic": f.bic,
-                "n_free": len(f.free), "parameters": f.parameters_dict(),
-                "alternatives": self.alternatives, "ambiguous_with": [a["effect"] for a in self.ambiguous],
+        return {"effects": self.effects, "options": f.options,
+                "move": self.move.to_dict() if self.move else None, "added": self.added,
+                "accepted": self.accepted, "rms_over_noise": f.rms_over_noise,
+                "predicted_rms_over_noise": self.predicted,
+                "score_p_value": self.trial.candidate.p_value if self.trial else None,
+                "gate": self.trial.gate.to_dict() if self.trial else None,
+                "held_out": self.held_out.to_dict() if self.held_out is not None else None,
+                "chi2": f.chi2, "aic": f.aic, "bic": f.bic, "n_free": len(f.free),
+                "parameters": f.parameters_dict(),
                 "verdict": self.diagnosis.verdict, "effect": self.diagnosis.effect,
-                "candidates": [{"effect": c.effect, "p_value": c.p_value,
+                "candidates": [{"move": c.name, "kind": c.kind, "effect": c.effect, "p_value": c.p_value,
                                 "predicted_rms_over_noise": c.predicted_rms_over_noise}
-                               for c in self.diagnosis.candidates]}
+                               for c in self.diagnosis.candidates],
+                "refits_not_taken": [t.to_dict() for t in self.tried]}
 
 
 @dataclass(eq=False)
@@ -78,21 +138,33 @@ class Improvement:
     final: Stage
     verdict: str
     explanation: str
-    tried: list = field(default_factory=list)      # refits that did not lower AIC, failed or were skipped
+    tried: list = field(default_factory=list)      # every refit that was not taken (Trial)
     far: float = FAR
     wall_time: float = 0.0
     log: list = field(default_factory=list)
+    discrepancy: dict | None = None                # where the misfit lives (verdict "discrepancy")
+    competing: list = field(default_factory=list)  # the moves a stage could not tell apart
 
     @property
     def history(self) -> list:
         return [s.to_dict() for s in self.stages]
 
+    @property
+    def moves(self) -> list:
+        """The accepted moves, in order."""
+        return [s.move for s in self.stages[1:] if s.accepted]
+
     def to_dict(self) -> dict:
         f = self.final.fit
         return {"history": self.history, "verdict": self.verdict, "explanation": self.explanation,
-                "final": {"effects": list(f.effects), "rms_over_noise": f.rms_over_noise, "aic": f.aic,
+                "final": {"effects": list(f.effects), "options": f.options,
+                          "rms_over_noise": f.rms_over_noise, "aic": f.aic,
+                          "held_out_rms_over_noise": (self.final.held_out.rms_over_noise
+                                                      if self.final.held_out is not None else None),
                           "parameters": f.parameters_dict()},
-                "not_improving": self.tried, "acceptance_rms_over_noise": self.far,
+                "moves_accepted": [m.to_dict() for m in self.moves],
+                "discrepancy": self.discrepancy, "competing_moves": [t.to_dict() for t in self.competing],
+                "not_taken": [t.to_dict() for t in self.tried], "acceptance_rms_over_noise": self.far,
                 "noise": {"sigma": f.noise, "unit": f.unit, "source": f.noise_source},
                 "wall_time_s": self.wall_time, "log": list(self.log)}
 
@@ -100,18 +172,26 @@ class Improvement:
         lines = ["[[Improve]] stage by stage"]
         for i, s in enumerate(self.stages):
             pred = f" (predicted {s.predicted:.2f})" if s.predicted is not None else ""
-            lines.append(f"    {i}. {'+ ' + s.added if s.added else 'base':<24} rms/noise = "
-                         f"{s.fit.rms_over_noise:7.3f}{pred}  AIC = {s.fit.aic:10.1f}  "
-                         f"verdict {s.diagnosis.verdict}" + ("" if s.accepted else "  [not accepted]")
-                         + (f"  [about as good: {', '.join(a['effect'] for a in s.ambiguous)}]"
-                            if s.ambiguous else ""))
+            held = f"  held-out {s.held_out.rms_over_noise:.3f}" if s.held_out is not None else ""
+            what = f"{s.move.kind}: {s.move.name}" if s.move else "base"
+            lines.append(f"    {i}. {what:<52} rms/noise = {s.fit.rms_over_noise:7.3f}{pred}{held}  "
+                         f"AIC = {s.fit.aic:10.1f}" + ("" if s.accepted else "  [not accepted]"))
+            if s.trial is not None:
+                lines.append(f"         gate: {s.trial.gate.summary()}"
+                             + ("  [taken provisionally: the misfit was still systematic]"
+                                if s.trial.provisional else ""))
         for t in self.tried:
-            if "skipped" in t:
-                lines.append(f"    not refitted + {t['effect']}: {t['skipped']} with fewer parameters")
-                continue
-            lines.append(f"    tried + {t['effect']}: " + (f"AIC {t['aic']:.1f} not lower" if t["aic"] is not None
-                                                          else f"refit failed ({t['error']})") + " -> not added")
-        lines.append(f"[[Final]] effects {list(self.final.fit.effects) or 'none'}: verdict {self.verdict}")
+            name = t.candidate.name
+            if t.skipped:
+                lines.append(f"    not refitted {name}: {t.skipped}")
+            elif t.error:
+                lines.append(f"    tried {name}: refit failed ({t.error})")
+            elif t.gate is not None:
+                lines.append(f"    tried {name}: rms/noise {t.fit.rms_over_noise:.3f}, "
+                             + ("passed the gate but not chosen" if t.passed else "gate: " + t.gate.summary()))
+        lines.append(f"[[Final]] effects {list(self.final.fit.effects) or 'none'}"
+                     + (f" {self.final.fit.options}" if self.final.fit.options else "")
+                     + f": verdict {self.verdict}")
         lines.append(f"    {self.explanation}")
         lines.append(self.final.fit.report())
         return "\n".join(lines)
@@ -130,8 +210,10 @@ class Improvement:
         write_model(self.final.fit.spec(), out / "final_model.toml", catalog)
         names = ["improve.json", "final_model.toml"]
         if figures:
-            from .figures import plot_stages
+            from .figures import plot_discrepancy, plot_stages
             names += [p.name for p in plot_stages(self, out)]
+            if self.verdict == "discrepancy":
+                names += [p.name for p in plot_discrepancy(self, out)]
         for i, s in enumerate(self.stages):        # each stage's fit and diagnosis, with figures
             s.fit.write(out / f"stage{i}", figures=figures)
             s.diagnosis.write(out / f"stage{i}", figures=figures)
@@ -139,140 +221,288 @@ class Improvement:
         return names
 
 
-def free_for(fit, cand) -> tuple:
-    """Free parameters after adding ``cand``: the fit's, plus the switch parameters the score test
-    moved off their null (all of them if none moved), plus the effect's other non-fixed
-    parameters; with several switch parameters a numbered one (tau2) goes with its switch (g2)."""
-    from .model import catalog
-    params = catalog(tuple(fit.effects) + (cand.effect,))
-    active = [n for n in cand.parameters if cand.estimate[n] != cand.null[n]] or list(cand.parameters)
-    others = [n for n in cand.nuisance if not params[n].fixed]
+def _refit(cur, cand, fit_kw) -> Trial:
+    """Refit ``cur`` after the scored move ``cand``, from its linearised start values (and from
+    the competitive points of its nuisance scan, keeping the lowest chi^2)."""
+    move = cand.move
+    free = free_after(cur, move)
+    best, errors = None, []
+    for c in [cand] + [a for a in cand.alternatives if a.statistic >= MULTISTART * cand.statistic]:
+        starts = c.start_values()
+        spec = ModelSpec(cur.kinematics, move.effects, starts[0], free, options=move.options)
+        try:
+            f = cur.refit_spec(spec, alternatives=starts[1:], **fit_kw)
+        except SolverError as e:
+            errors.append(str(e))
+            continue
+        if best is None or f.chi2 < best.chi2:
+            best = f
+    return Trial(cand, best) if best is not None else Trial(cand, error=errors[0])
 
-    def tag(n):
-        m = re.search(r"(\d+)$", n)
-        return m.group(1) if m else None
-    if len(cand.parameters) > 1:
-        tags = {tag(a) for a in active}
-        others = [n for n in others if tag(n) is None or tag(n) in tags]
-    return tuple(fit.free) + tuple(active) + tuple(others)
+
+def _where_summary(dx, limit: int = 4) -> dict:
+    """The runs and phases that carry the misfit, worst first."""
+    runs = [{"run": r["name"], "rms_over_noise": r["rms_over_noise"], "systematic": r["whiteness"]["systematic"]}
+            for r in dx.where["runs"]]
+    phases = sorted(({"run": r["name"], "phase": k, "rms_over_noise": v["rms_over_noise"],
+                      "mean_over_noise": v["mean_over_noise"]}
+                     for r in dx.where["runs"] for k, v in r["phases"].items()),
+                    key=lambda d: -d["rms_over_noise"])
+    return {"runs": sorted(runs, key=lambda d: -d["rms_over_noise"]), "phases": phases[:limit]}
+
+
+class _Loop:
+    """The state one run of :func:`improve` shares between its steps (options, log, held-out)."""
+
+    def __init__(self, *, candidates, alpha, max_tries, cross_validate, fit_kw, log):
+        self.candidates, self.alpha, self.max_tries = candidates, alpha, max_tries
+        self.cross_validate, self.fit_kw, self.log = cross_validate, fit_kw, log
+        self.messages = []
+
+    def note(self, m):
+        self.messages.append(m)
+        if self.log:
+            self.log(m)
+
+    def diagnose(self, fit):
+        return diagnose(fit, candidates=self.candidates, alpha=self.alpha)
+
+    def held_out(self, fit):
+        return leave_one_run_out(fit) if self.cross_validate else None
+
+    def gate(self, cur: Stage, t: Trial):
+        """The identifiability gate of the refit ``t`` from the stage ``cur`` (module doc)."""
+        cdx, cand = cur.diagnosis, t.candidate
+        t.gate = gate_check(cur.fit, t.fit, cand, threshold=cdx.threshold, alpha=self.alpha)
+        if t.gate.passed and self.cross_validate and len(cur.fit.experiment.runs) > 1:
+            if cur.held_out is None:
+                cur.held_out = self.held_out(cur.fit)
+            t.held_out = self.held_out(t.fit)
+            t.gate = gate_check(cur.fit, t.fit, cand, threshold=cdx.threshold, alpha=self.alpha,
+                                held_before=cur.held_out, held_after=t.held_out)
+            # another effect may still be missing: take the move provisionally (see _conclude)
+            t.provisional = t.gate.held_out_only and where(t.fit, self.alpha)["systematic"]
+
+    def step(self, cur: Stage) -> tuple[list, dict]:
+        """Refit the significant moves of ``cur``'s diagnosis (module doc): (trials, diagnoses of
+        passing refits made on the way)."""
+        trials, diagnosed, at_noise = [], {}, None
+        sig = cur.diagnosis.significant[:self.max_tries]
+        for k, cand in enumerate(sig):
+            passing = [t for t in trials if t.passed]
+            if passing and cand.statistic < COMPETITIVE * max(t.candidate.statistic for t in passing):
+                break                       # a move passed and this one is not competitive with it
+            free_new = free_after(cur.fit, cand.move)
+            skip = None
+            if at_noise is not None and len(free_new) > len(at_noise.fit.free):
+                skip = (f"{at_noise.candidate.name} already leaves only noise (rms/noise "
+                        f"{at_noise.fit.rms_over_noise:.3f}) with fewer free parameters "
+                        f"({len(at_noise.fit.free)} < {len(free_new)})")
+            elif at_noise is not None and cand.effect == at_noise.candidate.effect:
+                skip = (f"{at_noise.candidate.name} already leaves only noise (rms/noise "
+                        f"{at_noise.fit.rms_over_noise:.3f}) with the same effect: at the noise floor "
+                        "another form of it cannot be told apart")
+            if skip:
+                trials.append(Trial(cand, skipped=skip))
+                self.note(f"  {cand.name}: not refitted: {skip}")
+                continue
+            self.note(f"refit: {cand.name} (score p = {cand.p_value:.2g}, predicted rms/noise "
+                      f"{cand.predicted_rms_over_noise:.3f}, free {', '.join(free_new)})")
+            t = _refit(cur.fit, cand, self.fit_kw)
+            trials.append(t)
+            if t.fit is None:
+                self.note(f"  {cand.name}: the refit failed ({t.error})")
+                continue
+            self.gate(cur, t)
+            self.note(f"  {cand.name}: rms/noise {t.fit.rms_over_noise:.3f}, AIC {t.fit.aic:.1f}; "
+                      f"gate: {t.gate.summary()}" + (" (taken provisionally: the misfit is still "
+                                                      "systematic, another move may be missing)"
+                                                      if t.provisional else ""))
+            if t.passed and at_noise is None and any(c.statistic >= COMPETITIVE * cand.statistic
+                                                     for c in sig[k + 1:]):
+                # diagnosed now (not only if chosen) to know whether the contenders still matter
+                diagnosed[id(t)] = d = self.diagnose(t.fit)
+                if d.verdict == "noise":
+                    at_noise = t
+        return trials, diagnosed
+
+    def stage_of(self, t: Trial, diagnosed: dict, tried: list) -> Stage:
+        d = diagnosed.get(id(t)) or self.diagnose(t.fit)
+        self.note(f"stage ({t.candidate.move.kind}: {t.candidate.name}): rms/noise = "
+                  f"{t.fit.rms_over_noise:.3f} (predicted {t.candidate.predicted_rms_over_noise:.3f}), "
+                  f"AIC = {t.fit.aic:.1f}, verdict {d.verdict}" + (f" ({d.best.name})" if d.effect else ""))
+        return Stage(t.fit, d, t, held_out=t.held_out, tried=tried)
+
+    def look_ahead(self, cur: Stage, tied: list, diagnosed: dict):
+        """Tied moves of different effects that leave a systematic misfit: one more move on each
+        branch.  Returns (the branch's trial, its next trial or None, the stage of the branch) of
+        a branch that then beats every other by AMBIGUOUS_AIC, else None."""
+        outcomes = []
+        for t in tied:
+            self.note(f"look-ahead after {t.candidate.name}")
+            st = self.stage_of(t, diagnosed, [])
+            nxt = None
+            if st.diagnosis.verdict in ("missing-effect", "wrong-form"):
+                trials, _ = self.step(st)
+                ok = sorted((u for u in trials if u.passed), key=lambda u: u.fit.aic)
+                nxt = ok[0] if ok else None
+            outcomes.append((t, nxt, st, (nxt or t).fit.aic))
+        outcomes.sort(key=lambda o: o[3])
+        if all(o[3] - outcomes[0][3] >= AMBIGUOUS_AIC for o in outcomes[1:]):
+            return outcomes[0]
+        return None
 
 
 def improve(experiment, model=None, *, fitted=None, free=None, options=None, bank=None,
             candidates=None, alpha: float = ALPHA, far: float = FAR, max_stages: int = 4,
-            max_tries: int = 2, fit_kw: dict | None = None, log=None) -> Improvement:
-    """Run the loop (see the module doc); ``fitted`` skips the first fit."""
+            max_tries: int = 3, cross_validate: bool = True, fit_kw: dict | None = None,
+            log=None) -> Improvement:
+    """Run the loop (see the module doc); ``fitted`` skips the first fit; ``candidates``: the
+    effects that may be added (default: every registered effect); ``cross_validate``: the
+    gate's leave-one-run-out check (with two or more runs)."""
     t0 = time.perf_counter()
-    messages = []
     fit_kw = dict(fit_kw or {})
     fit_kw.setdefault("log", log)        # the fits report their evaluations to the caller's log
-
-    def note(m):
-        messages.append(m)
-        if log:
-            log(m)
-
+    loop = _Loop(candidates=candidates, alpha=alpha, max_tries=max_tries,
+                 cross_validate=cross_validate, fit_kw=fit_kw, log=log)
     first = fitted or _fit(experiment, model, free, options=options, bank=bank, **fit_kw)
-    dx = diagnose(first, candidates=candidates, alpha=alpha)
+    dx = loop.diagnose(first)
     stages = [Stage(first, dx)]
-    note(f"stage 0 ({', '.join(first.effects) or 'base'}): rms/noise = {first.rms_over_noise:.3f}, "
-         f"AIC = {first.aic:.1f}, verdict {dx.verdict}" + (f" ({dx.effect})" if dx.effect else ""))
-    tried, stop = [], None
+    loop.note(f"stage 0 ({', '.join(first.effects) or 'base'}): rms/noise = {first.rms_over_noise:.3f}, "
+              f"AIC = {first.aic:.1f}, verdict {dx.verdict}" + (f" ({dx.best.name})" if dx.effect else ""))
+    tried, competing, stop, failed_best = [], [], None, None
     while stop is None:
         cur = stages[-1]
-        if cur.diagnosis.verdict != "missing-effect":
+        if cur.diagnosis.verdict not in ("missing-effect", "wrong-form"):
             stop = cur.diagnosis.verdict
             break
         if len(stages) > max_stages:
             stop = "max-stages"
             break
-        sig = cur.diagnosis.significant[:max_tries]
-        # refit the best candidate, and those whose predicted chi^2 drop is competitive with it
-        contenders = [c for c in sig if c.statistic >= COMPETITIVE * sig[0].statistic] if sig else []
-        results, diagnosed, at_noise = [], {}, None
-        for i, cand in enumerate(sig):
-            if cand not in contenders and any(f.aic < cur.fit.aic for _, f in results):
-                break                       # a contender already improved: no need to go on
-            free_new = free_for(cur.fit, cand)
-            if at_noise is not None and len(free_new) > len(at_noise[1].free):
-                tried.append({"stage": len(stages), "effect": cand.effect, "aic": None,
-                              "rms_over_noise": None, "skipped": f"+ {at_noise[0].effect} leaves noise"})
-                note(f"  + {cand.effect}: not refitted: + {at_noise[0].effect} already leaves only "
-                     f"noise (rms/noise {at_noise[1].rms_over_noise:.3f}) with fewer free parameters "
-                     f"({len(at_noise[1].free)} < {len(free_new)})")
-                continue
-            note(f"refit with + {cand.effect} (predicted rms/noise {cand.predicted_rms_over_noise:.3f}, "
-                 f"start {', '.join(f'{k}={v:.3g}' for k, v in cand.estimate.items())}, free {', '.join(free_new)})")
-            # start points: the linearised estimate (with and without the fitted parameters'
-            # re-adjustment), and a tenth of the way from the null (where the solver surely runs)
-            timid = {k: cand.null[k] + 0.1 * (v - cand.null[k]) for k, v in cand.estimate.items()}
-            try:
-                f2 = cur.fit.refit(add=cand.effect, start=dict(cand.estimate), free=free_new,
-                                   alternatives=[cand.adjusted, timid], **fit_kw)
-            except SolverError as e:
-                tried.append({"stage": len(stages), "effect": cand.effect, "aic": None,
-                              "rms_over_noise": None, "error": str(e)})
-                note(f"  + {cand.effect}: the refit failed ({e}): not added")
-                continue
-            results.append((cand, f2))
-            if f2.aic >= cur.fit.aic:
-                tried.append({"stage": len(stages), "effect": cand.effect, "aic": f2.aic,
-                              "rms_over_noise": f2.rms_over_noise})
-                note(f"  + {cand.effect}: AIC {f2.aic:.1f} is not below {cur.fit.aic:.1f}: not added")
-            elif at_noise is None and any(c in contenders for c in sig[i + 1:]):
-                # diagnosed now (not only if chosen) to know whether the contenders still matter
-                diagnosed[cand.effect] = d = diagnose(f2, candidates=candidates, alpha=alpha)
-                if d.verdict == "noise":
-                    at_noise = (cand, f2)
-        improving = sorted(((c, f) for c, f in results if f.aic < cur.fit.aic), key=lambda cf: cf[1].aic)
-        if not improving:
-            stop = "no-improvement"
+        trials, diagnosed = loop.step(cur)
+        passing = sorted((t for t in trials if t.passed), key=lambda t: t.fit.aic)
+        if not passing:
+            tried += trials
+            failed_best = next((t for t in trials if t.fit is not None), trials[0] if trials else None)
+            stop = "no-move-passes"
             break
-        new = improving[0]
-        others = [{"effect": c.effect, "aic": f.aic, "delta_aic": f.aic - new[1].aic,
-                   "rms_over_noise": f.rms_over_noise} for c, f in improving[1:]]
-        for o in others:
-            note(f"  + {o['effect']} also lowers AIC (rms/noise {o['rms_over_noise']:.3f}, "
-                 f"AIC {o['aic']:.1f}, {o['delta_aic']:+.1f} vs the chosen one)")
-        cand, f2 = new
-        d2 = diagnosed.get(cand.effect) or diagnose(f2, candidates=candidates, alpha=alpha)
-        stages.append(Stage(f2, d2, cand.effect, cand.predicted_rms_over_noise, cand.p_value,
-                            alternatives=others))
-        note(f"stage {len(stages) - 1} (+ {cand.effect}): rms/noise = {f2.rms_over_noise:.3f} "
-             f"(predicted {cand.predicted_rms_over_noise:.3f}), AIC = {f2.aic:.1f}, verdict {d2.verdict}"
-             + (f" ({d2.effect})" if d2.effect else ""))
-    # acceptance: the last stage at or below `far`, else the first stage
+        best = passing[0]
+        rivals = [t for t in passing[1:] if t.candidate.effect != best.candidate.effect
+                  and t.fit.aic - best.fit.aic < AMBIGUOUS_AIC and not _held_out_separates(best, t)]
+        if rivals and where(best.fit, alpha)["systematic"]:
+            ahead = loop.look_ahead(cur, [best] + rivals, diagnosed)
+            if ahead is not None:           # one branch pulls ahead one move later: take both moves
+                first_t, nxt, st = ahead[:3]
+                tried += [t for t in trials if t is not first_t]
+                st.tried = [t for t in trials if t is not first_t]
+                stages.append(st)
+                if nxt is not None and len(stages) <= max_stages:
+                    stages.append(loop.stage_of(nxt, {}, []))
+                continue
+        if rivals:
+            competing = [best] + rivals
+            tried += trials
+            stop = "ambiguous"
+            break
+        others = [t for t in trials if t is not best]
+        tried += others
+        stages.append(loop.stage_of(best, diagnosed, others))
+    verdict, text, where_ = _conclude(stages, stop, far, failed_best, competing, max_stages)
+    final = next(s for s in reversed(stages) if s.accepted)
+    if cross_validate:                   # the held-out error before and after, for the report
+        for s in {id(stages[0]): stages[0], id(final): final}.values():
+            if s.held_out is None:
+                s.held_out = loop.held_out(s.fit)
+    loop.note(f"final: {list(final.fit.effects) or 'base'}, rms/noise = {final.fit.rms_over_noise:.3f}, "
+              f"verdict {verdict}")
+    return Improvement(stages, final, verdict, text, tried, far, time.perf_counter() - t0, loop.messages,
+                       discrepancy=where_, competing=competing)
+
+
+def _held_out_separates(a: Trial, b: Trial) -> bool:
+    """True when the held-out misfit tells the two refits apart (chi^2 differs by AMBIGUOUS_AIC)."""
+    if a.held_out is None or b.held_out is None:
+        return False
+    return abs(a.held_out.chi2 - b.held_out.chi2) >= AMBIGUOUS_AIC
+
+
+def _conclude(stages, stop, far, failed_best, competing, max_stages):
+    """(verdict, explanation, where the misfit lives or None)."""
     ok = [i for i, s in enumerate(stages) if s.fit.rms_over_noise <= far]
     keep = ok[-1] if ok else 0
+    # a provisional move (it did not predict the held-out runs yet) is kept only if the chain
+    # after it ends below the held-out error of the stage before it
+    unpredicted = None
+    for j in range(1, keep + 1):
+        if stages[j].trial.provisional:
+            anchor, last = stages[j - 1].held_out, stages[keep].held_out
+            if anchor is None or last is None or not last.rms_over_noise < anchor.rms_over_noise:
+                unpredicted = [s.move.name for s in stages[j:keep + 1]]
+                keep = j - 1
+            break
     for i, s in enumerate(stages):
         s.accepted = i <= keep
-    final = stages[keep]
-    last = stages[-1]
+    final, last = stages[keep], stages[-1]
+    dx = final.diagnosis
+    systematic = bool(dx.where["systematic"])
+    model_text = "the base model" if not final.fit.effects else f"the model {list(final.fit.effects)}"
+    where_ = None
+
+    def discrepancy(reason):
+        nonlocal where_
+        where_ = _where_summary(dx)
+        where_["model"] = list(final.fit.effects)
+        lead = []
+        if failed_best is not None:
+            where_["best_failed_move"] = failed_best.to_dict()
+            lead.append(failed_best.candidate.effect)
+        elif dx.best is not None:
+            where_["best_move"] = {"name": dx.best.name, "p_value": dx.best.p_value}
+            lead.append(dx.best.effect)
+        where_["neighbourhood"] = sorted(set(lead) | {s.added for s in stages[1:keep + 1] if s.added})
+        worst = ", ".join(f"{p['run']} / {p['phase']} ({p['rms_over_noise']:.2f})" for p in where_["phases"][:3])
+        return (f"{reason}. The misfit of {model_text} (rms/noise {final.fit.rms_over_noise:.2f}) is "
+                f"systematic and lives mostly in {worst}; look near "
+                f"{', '.join(where_['neighbourhood']) or 'the base model'} (its residual signature per "
+                "phase is the lead for a new effect or form)")
+
+    if unpredicted:
+        return "discrepancy", discrepancy(
+            f"the moves {', '.join(unpredicted)} lower the in-sample misfit but the model after them "
+            "does not predict the held-out runs better than before them: not accepted"), where_
     if keep < len(stages) - 1:
-        rejected = [s.added for s in stages[keep + 1:]]
-        verdict = "unexplained"
-        text = (f"library effects {', '.join(rejected)} absorb part of the misfit but leave rms/noise at "
-                f"{last.fit.rms_over_noise:.2f} (> {far:g}): not accepted. The remaining misfit of the "
-                f"{'base model' if keep == 0 else 'model ' + str(list(final.fit.effects))} is systematic "
-                f"(rms/noise {final.fit.rms_over_noise:.2f}); its residual signature per phase is the "
-                "lead for a new effect")
-    elif stop == "noise":
-        verdict, text = "noise", final.diagnosis.explanation
-    elif stop == "unexplained":
-        verdict, text = "unexplained", final.diagnosis.explanation
-    elif stop == "no-improvement":
-        verdict = "unexplained"
-        text = ("the score test names an effect, but refitting with it does not lower AIC; the "
-                "misfit is not explained by the library (rms/noise "
-                f"{final.fit.rms_over_noise:.2f})")
-    else:
-        verdict = final.diagnosis.verdict
-        text = f"stopped after {max_stages} added effects; " + final.diagnosis.explanation
-    for i, s in enumerate(stages[: keep + 1]):
-        if s.ambiguous:
-            alt = ", ".join(f"{a['effect']} (AIC {a['delta_aic']:+.1f})" for a in s.ambiguous)
-            text += (f". Caution: at stage {i}, {alt} explains the data about as well as {s.added}; "
-                     "these data do not separate them (a run that does, e.g. other speeds, strains or "
-                     "test kinds, would)")
-    note(f"final: {list(final.fit.effects) or 'base'}, rms/noise = {final.fit.rms_over_noise:.3f}, "
-         f"verdict {verdict}")
-    return Improvement(stages, final, verdict, text, tried, far, time.perf_counter() - t0, messages)
+        rejected = [s.move.name for s in stages[keep + 1:]]
+        return "discrepancy", discrepancy(
+            f"the moves {', '.join(rejected)} absorb part of the misfit but leave rms/noise at "
+            f"{last.fit.rms_over_noise:.2f} (> {far:g}): not accepted"), where_
+    if stop == "noise":
+        return "noise", dx.explanation, None
+    if stop == "discrepancy":
+        return "discrepancy", discrepancy("no move is significant"), where_
+    if stop == "ambiguous":
+        a, *others = competing
+        alt = "; ".join(f"{t.candidate.name} (rms/noise {t.fit.rms_over_noise:.3f}, AIC "
+                        f"{t.fit.aic - a.fit.aic:+.1f}" + (f", held-out {t.held_out.rms_over_noise:.3f}"
+                                                           if t.held_out is not None else "") + ")"
+                        for t in others)
+        return "ambiguous", (
+            f"{a.candidate.name} (rms/noise {a.fit.rms_over_noise:.3f}"
+            + (f", held-out {a.held_out.rms_over_noise:.3f}" if a.held_out is not None else "")
+            + f") and {alt} explain these data about as well, and both pass the gate: the data do not "
+            "tell the effects apart, so neither is added. A run that separates them would (other speeds, "
+            "amplitudes, an unloading phase or another test kind)"), None
+    if stop == "no-move-passes":
+        why = ""
+        if failed_best is not None:
+            why = (f"the best move, {failed_best.candidate.name}, "
+                   + (f"failed to refit ({failed_best.error})" if failed_best.error else
+                      "is not identifiable: " + "; ".join(failed_best.gate.reasons)))
+        if systematic:
+            return "discrepancy", discrepancy(
+                "moves are significant in the score test, but none passes the identifiability gate"
+                + (f" ({why})" if why else "")), where_
+        return "noise", ("the residual is consistent with white noise; a score-significant move did not "
+                         "pass the identifiability gate" + (f" ({why})" if why else "")), None
+    verdict = "discrepancy" if systematic else "noise"
+    text = f"stopped after {max_stages} moves; " + dx.explanation
+    return verdict, (discrepancy(text) if verdict == "discrepancy" else text), where_

@@ -121,12 +121,18 @@ def cmd_diagnose(args) -> int:
 
 
 def _add_improve(sub):
-    p = sub.add_parser("improve", help="diagnose -> add the best effect -> refit, until only noise is left",
-                       description="Repeat diagnose, add the best effect and refit until the verdict "
-                                   "is noise or unexplained; writes improve.json, final_model.toml, "
+    p = sub.add_parser("improve", help="diagnose -> take the best identifiable move -> refit, until "
+                                       "nothing identifiable is left",
+                       description="Repeat: diagnose, take the best move (add an effect, raise an "
+                                   "order, release a constant, switch a form) that passes the "
+                                   "identifiability gate, refit; ends with the verdict noise, "
+                                   "discrepancy or ambiguous; writes improve.json, final_model.toml, "
                                    "figures and one folder per stage to DIR.")
     _loop_args(p)
-    p.add_argument("--max-stages", type=int, default=4, metavar="N", help="most effects to add (4)")
+    p.add_argument("--max-stages", type=int, default=4, metavar="N", help="most moves to take (4)")
+    p.add_argument("--no-held-out", action="store_true",
+                   help="skip the gate's leave-one-run-out check (faster; with two or more runs the "
+                        "check guards against moves that absorb misfit)")
     p.set_defaults(func=cmd_improve)
 
 
@@ -134,6 +140,7 @@ def cmd_improve(args) -> int:
     from .improve import improve
     experiment, spec, free, noise, bank = _inputs(args)
     imp = improve(experiment, spec, free=free, bank=bank, max_stages=args.max_stages,
+                  cross_validate=not args.no_held_out,
                   fit_kw={"noise": noise, "noise_source": "--noise"} if noise else None, log=_log(args))
     names = imp.write(args.out)
     print(imp.report())

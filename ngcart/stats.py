@@ -205,6 +205,36 @@ def score_test(J, Jpsi, r, sides) -> ScoreTest:
     return ScoreTest(LM, p, delta, sig, g, A)
 
 
+def _log_chi2_sf(x: float, k: int) -> float:
+    """ln P(chi^2_k > x), also far in the tail (where scipy's logsf underflows to -inf)."""
+    from scipy import special
+    v = float(_st.chi2.logsf(x, k))
+    if math.isfinite(v):
+        return v
+    if k == 1:
+        return math.log(2) + float(special.log_ndtr(-math.sqrt(x)))
+    s, y = k / 2, x / 2                  # Gamma(s, y) ~ y^(s-1) e^-y (1 + (s-1)/y)
+    return (s - 1) * math.log(y) - y - math.lgamma(s) + math.log1p((s - 1) / y)
+
+
+def log10_p(statistic: float, sides) -> float:
+    """log10 p of a score statistic (see :func:`score_test`), accurate in the far tail."""
+    k = len(sides)
+    if statistic <= 0:
+        return 0.0
+    if not any(sides):
+        return _log_chi2_sf(statistic, k) / math.log(10)
+    terms = [_log_chi2_sf(statistic, k)] + ([_log_chi2_sf(statistic, k - 1)] if k > 1 else [])
+    return float((np.logaddexp.reduce(terms) + math.log(0.5)) / math.log(10))
+
+
+def format_p(p: float, lg: float | None = None) -> str:
+    """A p-value for reports; one that underflows to 0 is written as a power of ten from ``lg``."""
+    if p > 0 or lg is None:
+        return f"{p:.2g}"
+    return f"1e{lg:.0f}"
+
+
 # ----------------------------------------------------------------------------- criteria
 
 

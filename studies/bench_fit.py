@@ -1,11 +1,14 @@
-"""Benchmark of the loop: a 3-run confined fit with 3 free parameters, and diagnose with 4 candidates.
+"""Benchmark of the loop: a 3-run confined fit with 3 free parameters, diagnose, and the held-out check.
 
 Data: synthetic confined compression of a 1 mm x 3 mm plug, ramps to 5 % in 5, 25 and 100 s, each
 held 150 s, true model with strain-dependent permeability (E 0.5 MPa, k0 0.02 mm^4/(N s), M = 3),
 noise 5 mN.  Mesh and time tolerance are the command line's defaults (order 2, 12 graded layers,
 rtol 3e-4) unless --quick (order 1, 6 layers, rtol 1e-3).
   fit       E, k0, M of the true structure from a start 20-50 % off (tangent-linear sensitivities)
-  diagnose  the base-model fit (E, k0) scored against the 4 registered effects it lacks
+  diagnose  the base-model fit (E, k0) scored against every move it admits (adding each
+            registered effect it lacks, in each form the loop may add it in)
+  held out  leave-one-run-out of the 3-parameter fit (3 warm-started fits on two runs each, and
+            the prediction of the third): the cost the identifiability gate adds per move
 Targets: the fit under 60 s, diagnose under 2x the fit.
 
     python studies/bench_fit.py [--quick]
@@ -17,6 +20,7 @@ import os
 import time
 
 import ngcart.effects  # noqa: F401
+from ngcart.crossval import leave_one_run_out
 from ngcart.diagnosis import diagnose
 from ngcart.fitting import fit
 from ngcart.hidden import HiddenCase, base_spec, experiment, synthetic
@@ -57,8 +61,14 @@ def main():
     dx = diagnose(base)
     t_dx = time.perf_counter() - t0
     print(f"base fit (3 runs, E k0): {t_base:.1f} s, {base.nfev} evaluations")
-    print(f"diagnose (4 candidates): {t_dx:.1f} s = {t_dx / t_fit:.2f} x the 3-parameter fit; best "
-          f"{dx.best.effect} (p = {dx.best.p_value:.1e}), verdict {dx.verdict}")
+    print(f"diagnose ({len(dx.candidates)} moves): {t_dx:.1f} s = {t_dx / t_fit:.2f} x the 3-parameter "
+          f"fit; best {dx.best.name} (p = {dx.best.p_value:.1e}), verdict {dx.verdict}")
+    t0 = time.perf_counter()
+    held = leave_one_run_out(res)
+    t_lo = time.perf_counter() - t0
+    print(f"leave-one-run-out of the 3-parameter fit: {t_lo:.1f} s = {t_lo / t_fit:.2f} x the fit "
+          f"(held-out rms/noise {held.rms_over_noise:.3f}; per run "
+          + ", ".join(f"{r['rms_over_noise']:.3f}" for r in held.runs) + ")")
     print(f"targets: fit < 60 s: {'met' if t_fit < 60 else 'NOT met'}; diagnose < 2 x fit: "
           f"{'met' if t_dx < 2 * t_fit else 'NOT met'}")
 

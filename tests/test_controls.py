@@ -5,8 +5,9 @@ data hold physics that is not in the library.
   which prints the false-positive rate and requires >= 95 % "noise").
 * Strain-stiffening of the solid's compressive modulus (an energy c^3 beta E / 3 with
   c = <-tr eps>_+, written only here and *not* registered) at two strain amplitudes: no library
-  effect can reproduce the nonlinear equilibrium, so ``improve`` must end on "unexplained" with
-  a systematic residual, and must not accept an effect whose refit leaves rms/noise far above 1.
+  effect can reproduce the nonlinear equilibrium, so ``improve`` must end on "discrepancy" with
+  a systematic residual ("discrepancy"), and must not accept an effect whose refit leaves
+  rms/noise far above 1.
 """
 import pytest
 from ngsolve import IfPos
@@ -40,10 +41,17 @@ def test_base_model_data_give_the_verdict_noise():
 
 @pytest.mark.slow
 def test_false_positive_rate_over_40_seeded_repeats():
-    verdicts = [verdict_on_base_data(seed) for seed in range(100, 140)]
-    wrong = [(d.verdict, d.effect, round(d.best.p_value, 5)) for d in verdicts if d.verdict != "noise"]
-    rate = len(wrong) / len(verdicts)
-    print(f"\nfalse-positive rate on base-model data: {len(wrong)}/{len(verdicts)} = {rate:.1%} {wrong}")
+    """The whole loop on 40 noise seeds of base-model data: at most 5 % may add anything."""
+    added = []
+    for seed in range(100, 140):
+        data = synthetic(BASE, seed=seed)
+        imp = improve(data, base_spec(BASE), bank=ForwardBank(data, BASE.options, rtol=BASE.rtol),
+                      candidates=builtin_effects())
+        if len(imp.stages) > 1 or imp.verdict != "noise":
+            added.append((seed, imp.verdict, [s.move.name for s in imp.stages[1:]]))
+    rate = len(added) / 40
+    print(f"\nfalse-positive rate on base-model data (improve adds anything or does not end on noise): "
+          f"{len(added)}/40 = {rate:.1%} {added}")
     assert rate <= 0.05
 
 
@@ -60,7 +68,7 @@ class CompressionStiffening(Effect):
         return ctx.P["beta"] * ctx.P["E"] / 3 * c ** 3
 
 
-def test_physics_outside_the_library_ends_unexplained():
+def test_physics_outside_the_library_ends_in_discrepancy():
     assert CompressionStiffening.name not in REGISTRY
     case = HiddenCase("stiffening", experiment("confined-compression", (5.0, 20.0), strains=[0.025, 0.075]),
                       (), dict(E=0.5, k0=0.02), dict(E=0.4, k0=0.03))
@@ -68,9 +76,11 @@ def test_physics_outside_the_library_ends_unexplained():
     data = synthetic(case, truth_model=truth)
     imp = improve(data, base_spec(case), bank=ForwardBank(data, case.options, rtol=case.rtol),
                   candidates=builtin_effects())
-    assert imp.verdict == "unexplained", imp.report()
+    assert imp.verdict == "discrepancy", imp.report()
     assert imp.final.diagnosis.where["systematic"]
     assert imp.final.fit.rms_over_noise > 2
     # no accepted library effect leaves the misfit far above the noise
     assert all(s.fit.rms_over_noise <= imp.far for s in imp.stages[1:] if s.accepted)
-    assert imp.to_dict()["verdict"] == "unexplained" and "lead for a new effect" in imp.explanation
+    doc = imp.to_dict()
+    assert doc["verdict"] == "discrepancy" and "lead for a new effect" in imp.explanation
+    assert doc["discrepancy"]["phases"] and doc["discrepancy"]["runs"]

@@ -1,8 +1,8 @@
-"""The decisions of ngcart.improve with stand-in fits and diagnoses (no solver): which contenders
-are refitted once a refit already leaves only noise.
+"""The decisions of ngcart.improve with stand-in fits, diagnoses and gates (no solver): which moves
+are refitted, which is taken, when a stage is ambiguous, and how the loop ends.
 
-The stand-ins give each effect a fixed rms/noise after refitting, so AIC = n (rms/noise)^2 + 2 k
-is known exactly and the assertions are about the loop's choices, not about numbers.
+The stand-ins give each move a fixed rms/noise after its refit (so AIC = n (rms/noise)^2 + 2 k is
+known exactly) and a fixed gate outcome; the assertions are about the loop's choices.
 """
 from dataclasses import dataclass, field
 
@@ -11,92 +11,268 @@ import ngcart.improve as improve_mod
 N = 400                      # data points of the stand-in fits
 
 
+@dataclass(frozen=True, eq=False)
+class Move:
+    effect: str
+    kind: str = "add"
+    n_new: int = 1
+
+    @property
+    def name(self):
+        return f"{self.kind} {self.effect}"
+
+    def to_dict(self):
+        return {"kind": self.kind, "effect": self.effect, "name": self.name}
+
+
 @dataclass(eq=False)
 class Cand:
-    effect: str
+    move: Move
     statistic: float
-    parameters: tuple
-    nuisance: tuple = ()
-    predicted_rms_over_noise: float = 1.0
     p_value: float = 1e-12
+    predicted_rms_over_noise: float = 1.0
 
     @property
-    def null(self):
-        return {n: 0.0 for n in self.parameters}
+    def effect(self):
+        return self.move.effect
 
     @property
-    def estimate(self):
-        return {n: 1.0 for n in self.parameters}
+    def kind(self):
+        return self.move.kind
 
     @property
-    def adjusted(self):
-        return dict(self.estimate)
+    def name(self):
+        return self.move.name
+
+
+@dataclass
+class Gate:
+    passed: bool
+    reasons: list = field(default_factory=list)
+    held_out_only: bool = False
+
+    def summary(self):
+        return "passed" if self.passed else "; ".join(self.reasons)
+
+    def to_dict(self):
+        return {"passed": self.passed, "reasons": self.reasons}
+
+
+WHERE = {"systematic": True, "runs": [{"name": "r1", "rms_over_noise": 3.0, "whiteness": {"systematic": True},
+                                        "phases": {"early relaxation": {"rms_over_noise": 4.0,
+                                                                        "mean_over_noise": 1.0}}}]}
 
 
 @dataclass(eq=False)
 class Diag:
     verdict: str
     significant: list = field(default_factory=list)
-    effect: str | None = None
+    systematic: bool = False
+    threshold: float = 0.01
     explanation: str = "stand-in diagnosis"
+
+    @property
+    def candidates(self):
+        return self.significant
+
+    @property
+    def best(self):
+        return self.significant[0] if self.significant else None
+
+    @property
+    def effect(self):
+        return self.best.effect if self.verdict in ("missing-effect", "wrong-form") else None
+
+    @property
+    def where(self):
+        return dict(WHERE, systematic=self.systematic)
 
 
 class Fit:
-    def __init__(self, world, effects=(), free=("E", "k0"), rms=10.0):
-        self.world, self.effects, self.free, self.rms_over_noise = world, tuple(effects), tuple(free), rms
-        self.aic = N * rms ** 2 + 2 * len(free)
+    experiment = type("Experiment", (), {"runs": ("run 1", "run 2")})()
 
-    def refit(self, add, start, free, alternatives, **kw):
-        self.world["refits"].append(add)
-        return Fit(self.world, self.effects + (add,), free, self.world["rms"][add])
+    def __init__(self, effects=(), free=("E", "k0"), rms=10.0):
+        self.effects, self.free, self.rms_over_noise = tuple(effects), tuple(free), rms
+        self.chi2 = N * rms ** 2
+        self.aic = self.bic = self.chi2 + 2 * len(free)
+        self.options, self.bank = {}, None
+        self.values = {n: 1.0 for n in self.free}
+        self.noise, self.unit, self.noise_source = 0.005, "N", "stand-in"
+
+    def parameters_dict(self):
+        return dict(self.values)
 
     def report(self):
         return f"stand-in fit {self.effects}"
 
 
-def world(monkeypatch, rms, verdicts, candidates):
-    """rms: effect -> rms/noise of its refit; verdicts: effect -> diagnosis verdict of that refit."""
-    w = {"refits": [], "diagnosed": [], "rms": rms}
+@dataclass
+class HeldOut:
+    rms_over_noise: float
+    chi2: float = 0.0
+
+    def to_dict(self):
+        return {"rms_over_noise": self.rms_over_noise}
+
+
+def world(monkeypatch, outcomes, first, held=None):
+    """outcomes: effect -> (rms/noise after its refit, gate passes?, verdict of the refit's diagnosis);
+    first: the base diagnosis' significant candidates in rank order; held: effects (or "base") ->
+    held-out rms/noise (then the gate's held-out check is simulated: it fails when the held-out
+    error does not fall)."""
+    w = {"refits": [], "diagnosed": []}
 
     def diagnose(fit, candidates=None, alpha=None):
         w["diagnosed"].append(fit.effects)
         if not fit.effects:
-            return Diag("missing-effect", list(cands), cands[0].effect)
-        return Diag(verdicts[fit.effects[-1]])
-    cands = candidates
+            return Diag("missing-effect", list(first), systematic=True)
+        verdict = outcomes[fit.effects[-1]][2]
+        return Diag(verdict, systematic=verdict == "discrepancy")
+
+    def refit(cur, cand, fit_kw):
+        w["refits"].append(cand.effect)
+        rms = outcomes[cand.effect][0]
+        return improve_mod.Trial(cand, Fit(cur.effects + (cand.effect,), cur.free + ("x",) * cand.move.n_new, rms))
+
+    def gate(before, after, cand, held_before=None, held_after=None, **kw):
+        ok = outcomes[cand.effect][1]
+        reasons = [] if ok else [f"{cand.effect} stand-in parameter not identifiable"]
+        if ok and held_before is not None and not held_after.rms_over_noise < held_before.rms_over_noise:
+            return Gate(False, ["held-out error does not fall"], held_out_only=True)
+        return Gate(ok, reasons)
+
+    def held_out(fit):
+        return HeldOut(held[fit.effects[-1] if fit.effects else "base"]) if held else None
+
+    monkeypatch.setattr(improve_mod, "leave_one_run_out", held_out)
+    monkeypatch.setattr(improve_mod, "where", lambda fit, alpha=None: {"systematic": fit.rms_over_noise > 1.5})
     monkeypatch.setattr(improve_mod, "diagnose", diagnose)
-    return w, Fit(w)
+    monkeypatch.setattr(improve_mod, "_refit", refit)
+    monkeypatch.setattr(improve_mod, "gate_check", gate)
+    monkeypatch.setattr(improve_mod, "free_after", lambda fit, move: fit.free + ("x",) * move.n_new)
+    return w, Fit()
 
 
-FIBRILS = Cand("fibrils", 1.63e5, ("K",))
-VISCO = Cand("viscoelastic", 1.48e5, ("g1", "g2"), nuisance=("tau1", "tau2"))     # 4 more parameters
+def run(base, **kw):
+    return improve_mod.improve(None, fitted=base, cross_validate=False, **kw)
+
+
+FIBRILS = Cand(Move("fibrils"), 1.63e5)
+VISCO = Cand(Move("viscoelastic", n_new=2), 1.48e5)      # one more free parameter than fibrils
+DEPTH = Cand(Move("depth_modulus"), 1.5e5)
 
 
 def test_a_contender_with_more_parameters_is_not_refitted_once_a_refit_leaves_only_noise(monkeypatch):
-    w, base = world(monkeypatch, {"fibrils": 0.95, "viscoelastic": 0.94},
-                    {"fibrils": "noise", "viscoelastic": "noise"}, [FIBRILS, VISCO])
-    imp = improve_mod.improve(None, fitted=base)
+    w, base = world(monkeypatch, {"fibrils": (0.95, True, "noise"), "viscoelastic": (0.94, True, "noise")},
+                    [FIBRILS, VISCO])
+    imp = run(base)
     assert w["refits"] == ["fibrils"]
     assert imp.final.fit.effects == ("fibrils",) and imp.verdict == "noise"
     assert w["diagnosed"].count(("fibrils",)) == 1        # the early diagnosis is the stage's
-    assert [t["effect"] for t in imp.tried if "skipped" in t] == ["viscoelastic"]
-    assert "not refitted + viscoelastic" in imp.report()
+    assert [t.candidate.effect for t in imp.tried if t.skipped] == ["viscoelastic"]
+    assert "not refitted add viscoelastic" in imp.report()
 
 
-def test_contenders_are_refitted_while_the_misfit_is_above_the_noise(monkeypatch):
-    w, base = world(monkeypatch, {"fibrils": 1.6, "viscoelastic": 0.94},
-                    {"fibrils": "missing-effect", "viscoelastic": "noise"}, [FIBRILS, VISCO])
-    imp = improve_mod.improve(None, fitted=base, max_stages=1)
-    assert w["refits"][:2] == ["fibrils", "viscoelastic"]
-    assert imp.stages[1].added == "viscoelastic"            # the lower AIC wins
+def test_a_move_that_fails_the_gate_is_not_taken_and_the_next_one_is(monkeypatch):
+    w, base = world(monkeypatch, {"viscoelastic": (0.93, False, "noise"), "fibrils": (0.95, True, "noise")},
+                    [Cand(Move("viscoelastic"), 2e5), Cand(Move("fibrils"), 1e3)])
+    imp = run(base)
+    assert w["refits"] == ["viscoelastic", "fibrils"]
+    assert [s.added for s in imp.stages[1:]] == ["fibrils"] and imp.verdict == "noise"
+    failed = [t for t in imp.tried if t.candidate.effect == "viscoelastic"]
+    assert failed and not failed[0].passed and "not identifiable" in imp.report()
 
 
-def test_a_contender_with_as_many_parameters_is_still_refitted(monkeypatch):
-    """No more parameters: the refit can tie or win at the noise floor (the ambiguity report)."""
-    other = Cand("depth_modulus", 1.5e5, ("depth_s",))
-    w, base = world(monkeypatch, {"fibrils": 0.95, "depth_modulus": 0.96},
-                    {"fibrils": "noise", "depth_modulus": "noise"}, [FIBRILS, other])
-    imp = improve_mod.improve(None, fitted=base)
+def test_two_passing_moves_of_different_effects_that_the_data_cannot_separate_are_ambiguous(monkeypatch):
+    """Same number of parameters and AIC within 10: neither is added; both are named."""
+    w, base = world(monkeypatch, {"fibrils": (0.95, True, "noise"), "depth_modulus": (0.96, True, "noise")},
+                    [FIBRILS, DEPTH])
+    imp = run(base)
     assert w["refits"] == ["fibrils", "depth_modulus"]
-    assert imp.final.fit.effects == ("fibrils",)
-    assert [a["effect"] for a in imp.stages[1].ambiguous] == ["depth_modulus"]
+    assert imp.verdict == "ambiguous" and len(imp.stages) == 1
+    assert {t.candidate.effect for t in imp.competing} == {"fibrils", "depth_modulus"}
+    assert "fibrils" in imp.explanation and "depth_modulus" in imp.explanation
+    assert [c["move"]["effect"] for c in imp.to_dict()["competing_moves"]] == ["fibrils", "depth_modulus"]
+
+
+def test_two_forms_of_one_effect_are_not_ambiguous_the_lower_aic_wins(monkeypatch):
+    legendre = Cand(Move("depth_modulus", kind="add-legendre"), 1.6e5)
+    w, base = world(monkeypatch, {"depth_modulus": (0.95, True, "noise")}, [legendre, DEPTH])
+    imp = run(base)
+    assert imp.verdict == "noise" and imp.stages[1].added == "depth_modulus"
+
+
+def test_no_move_passes_and_the_misfit_stays_systematic_ends_in_discrepancy(monkeypatch):
+    w, base = world(monkeypatch, {"viscoelastic": (1.8, False, "discrepancy"), "fibrils": (2.5, False, "x")},
+                    [Cand(Move("viscoelastic"), 2e5), Cand(Move("fibrils"), 1.5e5)])
+    base.rms_over_noise = 3.0
+    imp = run(base)
+    assert imp.verdict == "discrepancy" and len(imp.stages) == 1
+    assert "none passes the identifiability gate" in imp.explanation
+    assert "viscoelastic stand-in parameter not identifiable" in imp.explanation
+    d = imp.to_dict()["discrepancy"]
+    assert d["phases"][0]["phase"] == "early relaxation" and "viscoelastic" in d["neighbourhood"]
+
+
+def test_an_accepted_move_that_leaves_the_misfit_far_above_the_noise_is_not_kept(monkeypatch):
+    w, base = world(monkeypatch, {"fibrils": (3.5, True, "discrepancy")}, [FIBRILS])
+    imp = run(base, max_stages=1)
+    assert imp.verdict == "discrepancy" and not imp.stages[1].accepted and imp.final is imp.stages[0]
+
+
+def test_a_right_move_that_does_not_predict_yet_is_kept_when_the_next_move_makes_it_predict(monkeypatch):
+    """Two effects missing: the first one's refit does not predict the held-out run (its parameter
+    stands in for the missing one) but leaves a systematic misfit: taken provisionally, and kept
+    because the model after the second move predicts better than the base."""
+    perm, depth = Cand(Move("strain_permeability"), 1e5), Cand(Move("depth_modulus"), 1e3)
+
+    def second(fit, candidates=None, alpha=None):
+        return Diag("missing-effect", [depth], systematic=True) if fit.effects == ("strain_permeability",) \
+            else Diag("noise")
+    w, base = world(monkeypatch, {"strain_permeability": (2.9, True, "x"), "depth_modulus": (0.9, True, "noise")},
+                    [perm], held={"base": 14.0, "strain_permeability": 34.0, "depth_modulus": 0.9})
+    first_dx = improve_mod.diagnose
+    monkeypatch.setattr(improve_mod, "diagnose", lambda fit, **kw: first_dx(fit) if not fit.effects else second(fit))
+    imp = improve_mod.improve(None, fitted=base)
+    assert [s.added for s in imp.stages[1:]] == ["strain_permeability", "depth_modulus"]
+    assert imp.stages[1].trial.provisional and not imp.stages[2].trial.provisional
+    assert all(s.accepted for s in imp.stages) and imp.verdict == "noise"
+    assert "taken provisionally" in imp.report()
+
+
+def test_a_provisional_move_that_never_comes_to_predict_is_dropped(monkeypatch):
+    w, base = world(monkeypatch, {"strain_permeability": (1.8, True, "discrepancy")},
+                    [Cand(Move("strain_permeability"), 1e5)], held={"base": 14.0, "strain_permeability": 34.0})
+    imp = improve_mod.improve(None, fitted=base)
+    assert imp.stages[1].trial.provisional and not imp.stages[1].accepted
+    assert imp.verdict == "discrepancy" and "does not predict the held-out runs" in imp.explanation
+
+
+def test_a_tie_that_leaves_a_systematic_misfit_is_resolved_one_move_ahead(monkeypatch):
+    """depth_modulus and viscoelastic tie at rms/noise 1.2 (systematic); after depth_modulus a
+    raise of its order reaches the noise, after viscoelastic nothing passes: the depth branch is
+    taken, both of its moves."""
+    depth, visco = Cand(Move("depth_modulus"), 1e3), Cand(Move("viscoelastic"), 9e2)
+    order = Cand(Move("depth_modulus", kind="raise-order"), 50.0)
+    outcomes = {"depth_modulus": (1.8, True, "x"), "viscoelastic": (1.8, True, "x")}
+    w, base = world(monkeypatch, outcomes, [depth, visco])
+    first_dx = improve_mod.diagnose
+
+    def dx(fit, **kw):
+        if not fit.effects:
+            return first_dx(fit)
+        if fit.effects == ("depth_modulus",):
+            return Diag("wrong-form", [order], systematic=True)
+        if fit.effects == ("viscoelastic",):
+            return Diag("discrepancy", [], systematic=True)
+        return Diag("noise")
+
+    def refit(cur, cand, fit_kw):
+        w["refits"].append((cur.effects, cand.effect))
+        rms = 0.95 if cand.kind == "raise-order" else (1.80 if cand.effect == "depth_modulus" else 1.81)
+        return improve_mod.Trial(cand, Fit(cur.effects + (cand.effect,), cur.free + ("x",), rms))
+    monkeypatch.setattr(improve_mod, "diagnose", dx)
+    monkeypatch.setattr(improve_mod, "_refit", refit)
+    imp = run(base)
+    assert [s.move.kind for s in imp.stages[1:]] == ["add", "raise-order"]
+    assert imp.stages[1].added == "depth_modulus" and imp.verdict == "noise"

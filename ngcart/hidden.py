@@ -1,11 +1,21 @@
 """Data with hidden effects: the cases that prove the loop (used by the tests and the study).
 
-Each :class:`HiddenCase` is a small experiment (coarse mesh, short histories), a true model with
-one or more effects, the base model a user would start from, and the noise.  :func:`run_case`
-synthesises the data (true model, tight time tolerance), runs :func:`ngcart.improve.improve` from
-the base model with the built-in effect library as candidates and returns what the tests assert and the study tabulates: the rank and p-value of
-the hidden effect in the first diagnosis, rms/noise before and after, the effects added, and the
-recovery of the true parameters in units of their standard errors.
+Each :class:`HiddenCase` is a small experiment (coarse mesh, short histories), a true model, the
+base model a user would start from, and the noise.  :func:`run_case` synthesises the data, runs
+:func:`ngcart.improve.improve` from the base model with the built-in effect library as
+candidates and returns what the tests assert and the study tabulates: the rank and p-value of
+the hidden effect in the first diagnosis, rms/noise before and after (in sample and held out),
+the moves accepted, and the recovery of the true parameters in units of their standard errors.
+
+Two families of cases:
+  CASES           *in family*: the truth is ngcart's own model with an effect in the library's
+                  form, synthesised on the fits' mesh (:func:`problems` says what must hold);
+  OUT_OF_FAMILY   the tissue's law has *another form* than any the loop can fit, made by a
+                  generator outside ngcart's finite elements (:class:`ReferenceTruth`: the
+                  independent method-of-lines solver of :mod:`ngcart.reference1d`) or by ngcart
+                  with an effect the loop does not know (:func:`honesty_problems` says what must
+                  hold: the right effect first, nothing spurious, and either noise or an honest
+                  discrepancy near the right effect).
 """
 from __future__ import annotations
 
@@ -13,7 +23,9 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from .experiment import Experiment, Run, Specimen, Test
+import numpy as np
+
+from .experiment import Experiment, Measured, Run, Specimen, Test
 from .protocol import from_program
 from .setups import MeshOptions
 
@@ -49,6 +61,9 @@ class HiddenCase:
     data_rtol: float = 1e-5           # time tolerance of the synthetic data
     hidden: tuple = ()                # the effects the loop must add (default: truth_effects)
     jit: bool = False                 # machine-code integrands for the fits (pays off for slow cases)
+    generator: object = None          # ReferenceTruth, or a callable returning the truth Biphasic
+    allow_discrepancy: bool = False   # out of family: "discrepancy"/"ambiguous" near the right effect is honest
+    description: str = ""             # the truth in words (tables)
 
     @property
     def expected(self) -> tuple:
@@ -141,12 +156,18 @@ def builtin_effects() -> tuple:
 
 
 def synthetic(case: HiddenCase, *, seed: int | None = None, truth_model=None):
-    """The case's synthetic experiment (``truth_model``: a Biphasic to use instead of the truth)."""
+    """The case's synthetic experiment (``truth_model``: a Biphasic to use instead of the truth;
+    a case with a ReferenceTruth generator is solved by ngcart.reference1d)."""
     from .model import Biphasic
     from .synth import synthesize
+    seed = case.seed if seed is None else seed
+    if isinstance(case.generator, ReferenceTruth) and truth_model is None:
+        return case.generator.data(case.experiment, noise=case.noise, seed=seed)
+    if truth_model is None and callable(case.generator):
+        truth_model = case.generator()
     model = truth_model or Biphasic(case.kinematics, case.truth_effects, **case.truth)
-    return synthesize(case.experiment, model, noise=case.noise, seed=case.seed if seed is None else seed,
-                      options=case.options, rtol=case.data_rtol)
+    return synthesize(case.experiment, model, noise=case.noise, seed=seed, options=case.options,
+                      rtol=case.data_rtol)
 
 
 def base_spec(case: HiddenCase):
@@ -155,6 +176,15 @@ def base_spec(case: HiddenCase):
     values = {n: p.default for n, p in catalog(()).items()}
     values.update(case.start)
     return ModelSpec(case.kinematics, (), values, tuple(case.free))
+
+
+def effect_ranks(diagnosis) -> dict:
+    """effect -> (rank among the effects, p-value) by each effect's best move in ``diagnosis``."""
+    out = {}
+    for c in diagnosis.candidates:                      # in rank order
+        if c.effect not in out:
+            out[c.effect] = (len(out) + 1, c.p_value)
+    return out
 
 
 def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
@@ -167,7 +197,7 @@ def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
     imp = improve(data, base_spec(case), bank=bank, candidates=builtin_effects(), log=log)
     wall = time.perf_counter() - t0
     first = imp.stages[0].diagnosis
-    ranks = {c.effect: (c.rank, c.p_value) for c in first.candidates}
+    ranks = effect_ranks(first)
     final = imp.final.fit
     recovery = {}
     for n, v in case.truth.items():
@@ -175,22 +205,33 @@ def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
             se = final.stderr.get(n)
             recovery[n] = {"true": v, "fitted": final.values[n], "stderr": se,
                            "z": (final.values[n] - v) / se if se else math.inf}
+    accepted = [s for s in imp.stages[1:] if s.accepted]
+    touched = list(dict.fromkeys(s.move.effect for s in accepted))
+    weakest = min((abs(d["z"]) for s in accepted for d in s.trial.gate.parameters.values()
+                   if d["z"] is not None), default=None)
+    held = [s.held_out.rms_over_noise if s.held_out is not None else None
+            for s in (imp.stages[0], imp.final)]
     return {"case": case.name, "improvement": imp, "ranks": ranks,
             "rank": {e: ranks.get(e, (None, None))[0] for e in case.expected},
             "p_value": {e: ranks.get(e, (None, None))[1] for e in case.expected},
             "log10_p": {c.effect: c.log10_p for c in first.candidates if c.effect in case.expected},
+            "first_move": first.best.name if first.best else None,
             "before": imp.stages[0].fit.rms_over_noise, "after": final.rms_over_noise,
-            "added": [s.added for s in imp.stages[1:] if s.accepted], "verdict": imp.verdict,
+            "held_out_before": held[0], "held_out_after": held[1],
+            "added": touched, "moves": [(s.move.kind, s.move.name) for s in accepted],
+            "weakest_z": weakest, "verdict": imp.verdict,
+            "neighbourhood": (imp.discrepancy or {}).get("neighbourhood", []),
             "recovery": recovery, "wall_time": wall}
 
 
 def problems(result: dict, case: HiddenCase, *, alpha: float = 0.01, final_rms: float = 1.3,
              z_max: float = 3.0) -> list[str]:
-    """What the hidden-effect proof requires, as a list of failures (empty: the case passes).
+    """What the in-family proof requires, as a list of failures (empty: the case passes).
 
     The first diagnosis ranks the hidden effects on top (the best one first) with p < alpha, the
-    loop adds all of them (and nothing else), ends at rms/noise <= final_rms with verdict
-    "noise", and every fitted true parameter lies within z_max standard errors of the truth.
+    loop's accepted moves add all of them and touch nothing else, it ends at rms/noise <=
+    final_rms with verdict "noise", and every fitted true parameter lies within z_max standard
+    errors of the truth.
     """
     out = []
     expected = case.expected
@@ -201,7 +242,7 @@ def problems(result: dict, case: HiddenCase, *, alpha: float = 0.01, final_rms: 
         if p is None or not p < alpha:
             out.append(f"{e}: p = {p} is not below {alpha}")
     if sorted(result["added"]) != sorted(expected):
-        out.append(f"added {result['added']}, expected {list(expected)}")
+        out.append(f"accepted moves {result['moves']} touch {result['added']}, expected {list(expected)}")
     if not result["after"] <= final_rms:
         out.append(f"final rms/noise {result['after']:.3f} > {final_rms}")
     if result["verdict"] != "noise":
@@ -211,3 +252,186 @@ def problems(result: dict, case: HiddenCase, *, alpha: float = 0.01, final_rms: 
             out.append(f"{n} = {rec['fitted']:.4g} +/- {rec['stderr']} is {rec['z']:.1f} stderr from the truth "
                        f"{rec['true']:.4g}")
     return out
+
+
+def honesty_problems(result: dict, case: HiddenCase, *, final_rms: float = 1.1) -> list[str]:
+    """What an out-of-family case requires (empty: it passes): the first accepted move concerns
+    a hidden effect, no accepted move touches another effect, every accepted parameter passed
+    the identifiability gate, and the end is honest: verdict "noise" at rms/noise <= final_rms,
+    or (where the case allows it: no form fits, or these runs cannot tell the law from another
+    effect) "discrepancy" whose neighbourhood names a hidden effect, or "ambiguous" with a hidden
+    effect among the competing moves.  Never a confident wrong answer."""
+    out = []
+    expected = set(case.expected)
+    imp = result["improvement"]
+    accepted = [s for s in imp.stages[1:] if s.accepted]
+    if accepted and accepted[0].move.effect not in expected:
+        out.append(f"first move {accepted[0].move.name!r} is not on {sorted(expected)}")
+    spurious = [m for k, m in result["moves"] if not any(m.startswith(f"add {e}") or m.startswith(f"{e}:")
+                                                         for e in expected)]
+    if spurious:
+        out.append(f"spurious moves accepted: {spurious}")
+    for s in accepted:
+        if not s.trial.gate.passed:
+            out.append(f"{s.move.name} was accepted without passing the gate")
+    if result["verdict"] == "noise":
+        if not result["after"] <= final_rms:
+            out.append(f"verdict noise at rms/noise {result['after']:.3f} > {final_rms}")
+        if not accepted:
+            out.append("verdict noise with nothing found")
+    elif result["verdict"] == "discrepancy" and case.allow_discrepancy:
+        if not expected & set(result["neighbourhood"]):
+            out.append(f"discrepancy near {result['neighbourhood']}, expected {sorted(expected)}")
+    elif result["verdict"] == "ambiguous" and case.allow_discrepancy:
+        named = {t.candidate.effect for t in imp.competing}
+        if not expected & named:
+            out.append(f"ambiguous between {sorted(named)}, expected {sorted(expected)} among them")
+    else:
+        out.append(f"verdict {result['verdict']!r} (rms/noise {result['after']:.3f}), expected "
+                   + ("'noise', 'discrepancy' or 'ambiguous'" if case.allow_discrepancy else "'noise'"))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# out of family: tissue laws of other forms than the library's
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ReferenceTruth:
+    """A tissue law for confined compression outside ngcart's forms, solved by the independent
+    method-of-lines reference :func:`ngcart.reference1d.confined_compression_1d` (small strain):
+    ``modulus`` E(x) in MPa with x the normalised depth (0 surface, 1 bone) or a constant,
+    ``permeability`` k(eps) in mm^4/(N s) (eps the axial strain, negative in compression) or a
+    constant, Poisson's ratio ``nu``, and ``relaxation`` branches ((g, tau), ...) of a
+    quasi-linear viscoelastic solid."""
+
+    modulus: object
+    permeability: object = 0.02
+    nu: float = 0.125
+    relaxation: tuple = ()
+    n_cells: int = 400
+
+    def data(self, experiment, *, noise: float, seed: int, per_segment: int = 40) -> Experiment:
+        """The experiment's runs sampled like :func:`ngcart.synth.synthesize`, with Gaussian noise."""
+        import dataclasses
+
+        from .model import lame
+        from .reference1d import confined_compression_1d
+        from .synth import sample_times
+        if experiment.test.kind != "confined-compression" or experiment.test.control != "displacement":
+            raise ValueError("ReferenceTruth solves displacement-controlled confined compression only")
+        sp = experiment.specimen
+        h = sp.thickness
+        area = math.pi * sp.width ** 2 / 4 if sp.geometry == "axisymmetric" else sp.width
+        E = self.modulus if callable(self.modulus) else (lambda x, v=float(self.modulus): v + 0 * x)
+
+        def HA(z):
+            mu, lam = lame(E(1.0 - np.asarray(z, float) / h), self.nu)
+            return lam + 2 * mu
+
+        k = self.permeability
+        kfun = (lambda eps: k(eps)) if callable(k) else float(k)
+        rng = np.random.default_rng(seed)
+        runs = []
+        for run in experiment.runs:
+            ts = sample_times(run.history, per_segment)
+            hist = run.history
+
+            def rate(t, H=hist):
+                i = np.clip(np.searchsorted(H.times, t, side="left"), 1, len(H.times) - 1)
+                return (H.values[i] - H.values[i - 1]) / (H.times[i] - H.times[i - 1])
+
+            r = confined_compression_1d(ts, h, HA, kfun, displacement=lambda t, H=hist: float(H(t)),
+                                        displacement_rate=lambda t: float(rate(t)),
+                                        breakpoints=tuple(hist.breakpoints), n_cells=self.n_cells,
+                                        relaxation=self.relaxation)
+            force = r.stress * area + rng.normal(0.0, noise, ts.size)
+            runs.append(dataclasses.replace(run, data=Measured(ts, hist(ts), force), source=None,
+                                            from_program=True))
+        return dataclasses.replace(experiment, name=f"{experiment.name} (reference solver)",
+                                   runs=tuple(runs), noise=noise, path=None)
+
+
+def exponential_gradient(ratio: float, mean: float = 0.5):
+    """E(x) = mean * ratio^(x - 1/2): exponential in depth, ``ratio`` from surface to bone."""
+    return lambda x: mean * ratio ** (np.asarray(x, float) - 0.5)
+
+
+def two_layers(top: float, bottom: float, interface: float = 0.5):
+    """E(x): ``top`` above the interface depth, ``bottom`` below it (a step)."""
+    return lambda x: np.where(np.asarray(x, float) < interface, top, bottom)
+
+
+def holmes_mow(k0: float, kappa: float, M: float, e0: float = 4.0):
+    """k(eps) of Holmes & Mow 1990 in small strain (J = 1 + eps, phi0 = 1/(1 + e0))."""
+    phi0 = 1.0 / (1.0 + e0)
+
+    def k(eps):
+        J = 1.0 + np.asarray(eps, float)
+        return k0 * ((J - phi0) / (1 - phi0)) ** kappa * np.exp(M * (J * J - 1) / 2)
+    return k
+
+
+def exponential_toe_fibrils():
+    """A Biphasic with tension-only fibres whose toe is exponential, a law the loop does not
+    know: stress K (e - e_t (1 - exp(-e/e_t))) (quadratic near 0, linear K beyond ~3 e_t)."""
+    from ngsolve import CF, IfPos
+    from ngsolve import exp as cf_exp
+
+    from .effects import Effect
+    from .effects.fibrils import DEFAULT_DIRECTIONS, unit_direction
+    from .model import Biphasic
+    from .parameters import Param
+
+    class ExponentialToeFibrils(Effect):
+        """Test-only fibres, psi = K [e^2/2 - e_t e + e_t^2 (1 - exp(-e/e_t))], e = <e_a>_+."""
+
+        name = "exponential_toe_fibrils (test only)"
+        params = (Param("Kx", 1.0, "stress", (0.0, 1e4)), Param("etx", 0.01, "dimensionless", (1e-6, 1.0)))
+        linear = False
+
+        def energy(self, kin, ctx):
+            K, et = ctx.P["Kx"], ctx.P["etx"]
+            psi = 0
+            for d in DEFAULT_DIRECTIONS:
+                e = IfPos(kin.fibre_strain(CF(unit_direction(d))), kin.fibre_strain(CF(unit_direction(d))), 0)
+                psi = psi + e * e / 2 - et * e + et * et * (1 - cf_exp(-e / et))
+            return K * psi
+
+    return Biphasic("small", (ExponentialToeFibrils(),), E=0.5, k0=0.02, Kx=1.0, etx=0.01)
+
+
+#: fits of reference-solver data need the discretisation error far below the noise: order 2 on 6
+#: graded layers (rtol 1e-3) is within 0.06 sigma rms (0.26 sigma at most) of the converged 1D
+#: reference on the base model; order 1 on 6 layers, the in-family cases' mesh, is 1.6 sigma off
+#: (fine only for data made on that same mesh)
+REFERENCE_MESH = MeshOptions(order=2, layers=6)
+OUT_OF_FAMILY = {c.name: c for c in (
+    HiddenCase("exponential gradient 5x (confined, 1D reference)", CONFINED, ("depth_modulus",),
+               {}, dict(E=0.4, k0=0.03), options=REFERENCE_MESH,
+               generator=ReferenceTruth(exponential_gradient(5.0)),
+               description="E(x) = 0.5 * 5^(x - 1/2) MPa, k = 0.02"),
+    HiddenCase("exponential gradient 10x (confined, 1D reference)", CONFINED, ("depth_modulus",),
+               {}, dict(E=0.4, k0=0.03), options=REFERENCE_MESH,
+               generator=ReferenceTruth(exponential_gradient(10.0)),
+               description="E(x) = 0.5 * 10^(x - 1/2) MPa, k = 0.02"),
+    # a soft top half over a stiff bottom half fits as one homogeneous layer (rms/noise 0.92 for
+    # 0.3/0.9 MPa): these runs cannot see it; a soft superficial quarter they can (1.50)
+    HiddenCase("two-layer modulus (confined, 1D reference)", CONFINED, ("depth_modulus",),
+               {}, dict(E=0.4, k0=0.03), options=REFERENCE_MESH, allow_discrepancy=True,
+               generator=ReferenceTruth(two_layers(0.2, 0.8, 0.25)),
+               description="E = 0.2 MPa in the top quarter (a soft superficial zone), 0.8 MPa below, "
+                           "k = 0.02"),
+    HiddenCase("single viscoelastic branch (confined, 1D reference)", CONFINED, ("viscoelastic",),
+               dict(g1=0.8, tau1=30.0), dict(E=0.4, k0=0.03), options=REFERENCE_MESH,
+               generator=ReferenceTruth(0.5, relaxation=((0.8, 30.0),)),
+               description="E = 0.5 MPa, k = 0.02, G(t) = 1 + 0.8 exp(-t/30 s)"),
+    HiddenCase("Holmes-Mow permeability (confined, 1D reference)", CONFINED, ("strain_permeability",),
+               {}, dict(E=0.4, k0=0.03), options=REFERENCE_MESH,
+               generator=ReferenceTruth(0.5, holmes_mow(0.02, 2.0, 1.0)),
+               description="k = 0.02 ((J - 0.2)/0.8)^2 exp((J^2 - 1)/2), E = 0.5 MPa"),
+    HiddenCase("fibres with an exponential toe (unconfined, load and unload)", UNCONFINED_UNLOAD,
+               ("fibrils",), {}, dict(E=0.4, k0=0.03), noise=0.002,
+               options=MeshOptions(order=1, maxh=0.5), allow_discrepancy=True,
+               generator=exponential_toe_fibrils,
+               description="fibre stress K (e - e_t (1 - exp(-e/e_t))), K = 1 MPa, e_t = 0.01"),
+)}

@@ -131,14 +131,18 @@ def graded_nodes(h, n_cells, grading):
 
 
 def confined_compression_1d(t_eval, h, HA, k, *, displacement=None, displacement_rate=None,
-                            stress=None, breakpoints=(), n_cells=400, grading=6.0,
+                            stress=None, breakpoints=(), n_cells=400, grading=6.0, relaxation=(),
                             method="BDF", rtol=1e-9, atol=None) -> ConfinedResult:
     """Small-strain nonlinear biphasic confined compression by the method of lines.
 
     Layer 0 <= z <= h: impermeable fixed bottom (u = 0, no flux at z = 0), free-draining porous
     platen at z = h (p = 0).  Equations (total stress sigma uniform in z, v_s + w = 0):
 
-        sigma(t) = H_A(z) du/dz - p,      du/dt = k(eps, z) d/dz[H_A(z) du/dz],   eps = du/dz.
+        sigma(t) = s_e - p,   du/dt = k(eps, z) d s_e/dz,   eps = du/dz,
+        s_e = H_A(z) eps                                   (elastic solid), or with ``relaxation``
+        s_e = H_A eps + sum_i h_i,  dh_i/dt = g_i H_A deps/dt - h_i/tau_i     (quasi-linear
+        viscoelastic solid, G(t) = 1 + sum_i g_i exp(-t/tau_i); integrated as q_i = h_i - g_i H_A eps,
+        dq_i/dt = -(q_i + g_i H_A eps)/tau_i, so s_e = (1 + sum g_i) H_A eps + sum q_i).
 
     Discretisation: vertex-centred finite volumes on a graded grid (:func:`graded_nodes`),
     (Delta_j/k_j) du_j/dt = s_{j+1/2} - s_{j-1/2}, s = H_A(z_face) eps_face, k_j from the central
@@ -159,6 +163,7 @@ def confined_compression_1d(t_eval, h, HA, k, *, displacement=None, displacement
     displacement_rate : callable d'(t) (default: ``displacement.rate`` or a central difference).
     stress : force control instead: callable S(t) or float (step), compressive platen stress (MPa).
     n_cells, grading : grid (see :func:`graded_nodes`).
+    relaxation : ((g_1, tau_1), ...) relaxation branches of a viscoelastic solid (default: elastic).
 
     Returns
     -------
@@ -193,6 +198,12 @@ def confined_compression_1d(t_eval, h, HA, k, *, displacement=None, displacement
     vol[-1] = 0.5 * dz[-1]
     zi = z[1:-1]
 
+    branches = [(float(g), float(tau)) for g, tau in relaxation]
+    if any(not (g >= 0 and tau > 0 and math.isfinite(g) and math.isfinite(tau)) for g, tau in branches):
+        raise InputError(f"relaxation {relaxation!r} needs g >= 0 and tau > 0 per branch",
+                         fix="give ((g1, tau1), ...) with tau in s")
+    nb = len(branches)
+    gsum = sum(g for g, _ in branches)
     disp_ctrl = displacement is not None
     if disp_ctrl:
         d = displacement
@@ -217,6 +228,7 @@ def confined_compression_1d(t_eval, h, HA, k, *, displacement=None, displacement
         return (u_all[2:] - u_all[:-2]) / (z[2:] - z[:-2])
 
     def _min_strain(Yc, tt):
+        Yc = Yc[:m]
         u_all = np.zeros((n + 1, Yc.shape[1]))
         if disp_ctrl:
             u_all[1:-1] = Yc
@@ -225,39 +237,61 @@ def confined_compression_1d(t_eval, h, HA, k, *, displacement=None, displacement
             u_all[1:] = Yc
         return float(np.min(np.diff(u_all, axis=0) / dz[:, None])) if Yc.size else 0.0
 
+    m = n - 1 if disp_ctrl else n
+
+    def effective(eps, q):
+        """s_e per cell from the strains and the branches' q (rows: branches)."""
+        return (1.0 + gsum) * Hf * eps + (q.sum(axis=0) if nb else 0.0)
+
     def rhs(t, y):
         u_all = np.empty(n + 1)
         u_all[0] = 0.0
         if disp_ctrl:
-            u_all[1:-1] = y
+            u_all[1:-1] = y[:m]
             u_all[-1] = -float(d(t))
         else:
-            u_all[1:] = y
+            u_all[1:] = y[:m]
+        q = y[m:].reshape(nb, n)
         eps = np.diff(u_all) / dz
-        s = Hf * eps
+        s = effective(eps, q)
         kj = kn(node_strain_interior(u_all), zi)
-        du = np.empty_like(y)
+        dy = np.empty_like(y)
+        du = dy[:m]
         du[: n - 1] = kj * (s[1:] - s[:-1]) / vol[1:-1]
         if not disp_ctrl:
             kN = kn(np.array([eps[-1]]), np.array([h]))[0]
             du[-1] = kN * (-float(S(t)) - s[-1]) / vol[-1]
-        return du
+        for b, (g, tau) in enumerate(branches):
+            dy[m + b * n: m + (b + 1) * n] = -(q[b] + g * Hf * eps) / tau
+        return dy
 
-    m = n - 1 if disp_ctrl else n
-    sparsity = diags([np.ones(m - 1), np.ones(m), np.ones(m - 1)], [-1, 0, 1], format="csc")
+    # Jacobian sparsity: u-u tridiagonal; node j <-> cells j-1, j of every branch; q-q diagonal
+    from scipy.sparse import bmat, lil_matrix
+    uu = diags([np.ones(m - 1), np.ones(m), np.ones(m - 1)], [-1, 0, 1], format="lil")
+    uq = lil_matrix((m, n))
+    for row in range(m):
+        node = row + 1
+        for cell in (node - 1, node):
+            if cell < n:
+                uq[row, cell] = 1
+    blocks = [[uu] + [uq] * nb] + [[uq.T.tocsr()] + [diags(np.ones(n)) if a == b else None
+                                                     for a in range(nb)] for b in range(nb)]
+    sparsity = bmat(blocks, format="csc")
+    scale = h * 1e-3                            # a displacement scale (mm)
+    if disp_ctrl:
+        scale = max(abs(float(d(tt))) for tt in np.linspace(0, t_eval[-1], 11)) or scale
+    else:
+        scale = max(abs(float(S(tt))) for tt in np.linspace(0, t_eval[-1], 11)) / float(
+            np.min(Hf)) * h or scale
     if atol is None:
-        scale = h * 1e-3
-        if disp_ctrl:
-            scale = max(abs(float(d(tt))) for tt in np.linspace(0, t_eval[-1], 11)) or scale
-        else:
-            scale = max(abs(float(S(tt))) for tt in np.linspace(0, t_eval[-1], 11)) / float(
-                np.min(Hf)) * h or scale
         atol = 1e-10 * scale
-
+    if nb:                                      # the branches' q are stresses: atol in proportion
+        atol = np.concatenate([np.full(m, atol), np.full(nb * n, float(np.max(atol)) / h
+                                                         * float(np.max(Hf)))])
     cuts = sorted({float(b) for b in bps if 0.0 < float(b) < t_eval[-1]})
     edges = [0.0] + cuts + [float(t_eval[-1])]
-    y = np.zeros(m)
-    Y = np.empty((t_eval.size, m))
+    y = np.zeros(m + nb * n)
+    Y = np.empty((t_eval.size, m + nb * n))
     for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
         sel = ((t_eval >= a) if i == 0 else (t_eval > a)) & (t_eval <= b)
         te = np.union1d(t_eval[sel], [b])
@@ -277,12 +311,12 @@ def confined_compression_1d(t_eval, h, HA, k, *, displacement=None, displacement
     nt = t_eval.size
     U = np.zeros((nt, n + 1))
     if disp_ctrl:
-        U[:, 1:-1] = Y
+        U[:, 1:-1] = Y[:, :m]
         U[:, -1] = -np.array([float(d(tt)) for tt in t_eval])
     else:
-        U[:, 1:] = Y
+        U[:, 1:] = Y[:, :m]
     eps = np.diff(U, axis=1) / dz
-    s = Hf * eps
+    s = (1.0 + gsum) * Hf * eps + (Y[:, m:].reshape(nt, nb, n).sum(axis=1) if nb else 0.0)
     if disp_ctrl:
         kN = np.array([kn(np.array([e]), np.array([h]))[0] for e in eps[:, -1]])
         sigma = s[:, -1] + vol[-1] * (-np.array([float(ddot(tt)) for tt in t_eval])) / kN

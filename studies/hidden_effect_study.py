@@ -1,13 +1,18 @@
-"""Hidden-effect study: for every case of ngcart.hidden.CASES, does the loop find what was hidden?
+"""Hidden-effect study: for every case of ngcart.hidden, does the loop find what was hidden, and
+is it honest when the tissue's law has another form than any in the library?
 
-For each case: synthetic data of a true model with hidden effect(s) (noise 5 mN or 2 mN, coarse
-mesh, time tolerance 1e-5), the loop run from the base model, and a table row with the rank and
-p-value of the hidden effect(s) in the first diagnosis, rms/noise before and after, the effects
-added, the recovery of the true parameters (largest |fitted - true| / stderr) and the wall time.
-EXTRA_CASES (harder, study only) follow the required ones.  With --seeds N every case is repeated over N noise seeds (pass rate).  --controls adds the
-false-positive rate of the verdict on base-model data over --control-seeds seeds.
+In family (ngcart.hidden.CASES, EXTRA_CASES): data from ngcart's own model with an effect in the
+library's form.  Out of family (ngcart.hidden.OUT_OF_FAMILY): data from the independent 1D
+reference solver (ngcart.reference1d) or from an effect the loop does not know.  For each case a
+table row: the first move the diagnosis names, the moves accepted, rms/noise before -> after in
+sample and held out (leave one run out), the worst parameter |z| (in family: |fitted - true| /
+stderr of the recovered truth; out of family: the smallest |z| of an accepted new parameter
+against its null), the verdict, whether the case passes (ngcart.hidden.problems /
+honesty_problems) and the wall time.  --controls adds the false-positive rate of the whole loop
+on base-model data over --control-seeds seeds (improve adds anything, or does not end on noise).
 
-    python studies/hidden_effect_study.py [--seeds 1] [--only TEXT] [--controls] [--control-seeds 40]
+    python studies/hidden_effect_study.py [--only TEXT] [--skip TEXT] [--family in|out|all]
+                                          [--seeds 1] [--controls] [--control-seeds 40]
                                           [--json out.json]
 """
 from __future__ import annotations
@@ -17,56 +22,72 @@ import json
 import time
 
 import ngcart.effects  # noqa: F401
-from ngcart.hidden import CASES, EXTRA_CASES, problems, run_case
+from ngcart.hidden import (CASES, EXTRA_CASES, OUT_OF_FAMILY, honesty_problems, problems, run_case)
+
+HEADER = ("| case | first move named | moves accepted | rms/noise before -> after | held-out before -> after "
+          "| worst parameter abs(z) | verdict | passes | wall |")
 
 
-def row(r, case):
-    rank = ", ".join(f"{e}: {r['rank'][e]}" for e in case.expected)
-    lg = max(r["log10_p"].values(), default=0.0)
-    p = max(v for v in r["p_value"].values())
-    p = f"{p:.1e}" if p > 0 else f"1e{lg:.0f}"
-    zmax = max((abs(v["z"]) for v in r["recovery"].values()), default=float("nan"))
-    worst = max(r["recovery"], key=lambda n: abs(r["recovery"][n]["z"]))
-    return (f"| {case.name} | {rank} | {p} | {r['before']:.2f} -> {r['after']:.2f} | "
-            f"{', '.join(r['added']) or '-'} | {zmax:.2f} ({worst}) | {r['wall_time']:.0f} s | "
-            f"{'yes' if not problems(r, case) else 'NO: ' + '; '.join(problems(r, case))} |")
+def _f(v):
+    return "-" if v is None else f"{v:.2f}"
+
+
+def row(r, case, out_of_family: bool) -> str:
+    fails = honesty_problems(r, case) if out_of_family else problems(r, case)
+    if out_of_family:
+        worst = f"{r['weakest_z']:.1f} (weakest new)" if r["weakest_z"] is not None else "-"
+    else:
+        rec = r["recovery"]
+        name = max(rec, key=lambda n: abs(rec[n]["z"])) if rec else None
+        worst = f"{abs(rec[name]['z']):.2f} ({name})" if name else "-"
+    moves = "; ".join(m for _, m in r["moves"]) or "none"
+    return (f"| {case.name} | {r['first_move'] or '-'} | {moves} | {_f(r['before'])} -> {_f(r['after'])} | "
+            f"{_f(r['held_out_before'])} -> {_f(r['held_out_after'])} | {worst} | {r['verdict']} | "
+            f"{'yes' if not fails else 'NO: ' + '; '.join(fails)} | {r['wall_time']:.0f} s |")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--family", choices=("in", "out", "all"), default="all")
     ap.add_argument("--controls", action="store_true")
     ap.add_argument("--control-seeds", type=int, default=40)
     ap.add_argument("--json", default=None)
     ap.add_argument("--only", default=None, help="run only the cases whose name contains this text")
+    ap.add_argument("--skip", default=None, help="skip the cases whose name contains this text "
+                                                 "(e.g. indentation: about an hour each)")
     args = ap.parse_args()
-    print("| case | rank of hidden effect(s) | largest p | rms/noise before -> after | added | "
-          "max abs z (param) | wall | passes |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(HEADER)
+    print("|---|---|---|---|---|---|---|---|---|")
+    todo = []
+    if args.family in ("in", "all"):
+        todo += [(c, False) for c in list(CASES.values()) + list(EXTRA_CASES.values())]
+    if args.family in ("out", "all"):
+        todo += [(c, True) for c in OUT_OF_FAMILY.values()]
     out = []
-    for case in list(CASES.values()) + list(EXTRA_CASES.values()):
-        if args.only and args.only not in case.name:
+    for case, oof in todo:
+        if (args.only and args.only not in case.name) or (args.skip and args.skip in case.name):
             continue
         for k in range(args.seeds):
             r = run_case(case, seed=case.seed + k)
-            print(row(r, case), flush=True)
+            print(row(r, case, oof), flush=True)
             out.append({kk: v for kk, v in r.items() if kk != "improvement"})
     if args.controls:
-        from ngcart.diagnosis import diagnose
-        from ngcart.fitting import fit
-        from ngcart.hidden import HiddenCase, base_spec, experiment, synthetic
+        from ngcart.hidden import HiddenCase, base_spec, builtin_effects, experiment, synthetic
+        from ngcart.improve import improve
         from ngcart.sensitivity import ForwardBank
         base = HiddenCase("base model", experiment("confined-compression", (5.0, 50.0)), (),
                           dict(E=0.5, k0=0.02), dict(E=0.4, k0=0.03))
         t0, wrong = time.perf_counter(), []
         for seed in range(100, 100 + args.control_seeds):
             data = synthetic(base, seed=seed)
-            dx = diagnose(fit(data, base_spec(base), bank=ForwardBank(data, base.options, rtol=base.rtol)))
-            if dx.verdict != "noise":
-                wrong.append((seed, dx.verdict, dx.effect))
+            imp = improve(data, base_spec(base), bank=ForwardBank(data, base.options, rtol=base.rtol),
+                          candidates=builtin_effects())
+            if len(imp.stages) > 1 or imp.verdict != "noise":
+                wrong.append((seed, imp.verdict, [s.move.name for s in imp.stages[1:]]))
         n = args.control_seeds
-        print(f"\nfalse-positive rate on base-model data: {len(wrong)}/{n} = {len(wrong) / n:.1%} "
-              f"{wrong} ({time.perf_counter() - t0:.0f} s)")
+        print(f"\nfalse-positive rate on base-model data (improve adds anything or does not end on "
+              f"noise): {len(wrong)}/{n} = {len(wrong) / n:.1%} {wrong} ({time.perf_counter() - t0:.0f} s)")
         out.append({"false_positives": wrong, "repeats": n})
     if args.json:
         with open(args.json, "w") as f:

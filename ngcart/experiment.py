@@ -32,8 +32,10 @@ RUN_KEYS = ("name", "data", "program", "slide")
 #: seepage: c_s of the free-draining surfaces (mm^3/(N s)); contact: the indenter's contact
 #: method (augmented Lagrangian or penalty, see ngcart.solver.indentation); penalty_factor:
 #: beta in c = beta E / h_c (the penalty of "penalty", the active-set parameter of "lagrange");
-#: None: the method's own default (ngcart.solver.indentation.PENALTY_FACTOR: 100 and 1)
+#: None: the method's own default (ngcart.solver.indentation.PENALTY_FACTOR: 100 and 1);
+#: drainage: "seepage" (Q.n = c_s p on the free surfaces) or "drained" (p = 0 there; no seepage)
 TEST_OPTIONS = {"seepage": ("seepage", ("indentation",), 1.0),
+                "drainage": (("seepage", "drained"), ("indentation",), "seepage"),
                 "contact": (("lagrange", "penalty"), ("indentation",), "lagrange"),
                 "penalty_factor": ("dimensionless", ("indentation",), None)}
 #: a measured force drive is simplified to within max(1e-3 x peak, NOISE_TOLERANCE x noise)
@@ -180,6 +182,10 @@ def _test(table, *, file) -> Test:
                                  else "give a value > 0 (default 100 for contact = \"penalty\", "
                                  "1 for \"lagrange\")")
             options[key] = v
+    if options.get("drainage") == "drained" and "seepage" in options:
+        raise InputError('seepage is not used with drainage = "drained" (p = 0 on the free surfaces)',
+                         file=file, where="[test] seepage",
+                         fix='remove seepage, or use drainage = "seepage" for a finite seepage')
     return Test(kind, choice(table["control"], CONTROLS, file=file, where="[test] control"), options)
 
 

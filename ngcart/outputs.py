@@ -104,9 +104,9 @@ def seepage_totals(problem):
     ph = problem.gf.components[1]
     cs = problem.c_free
     open_ = 1.0 - problem._active if problem.seal != "none" else 1.0
-    dsg = problem._dsg
-    out = ngs.Integrate(cs * open_ * IfPos(ph, ph, 0.0) * dsg, problem.mesh)
-    inn = ngs.Integrate(cs * open_ * IfPos(ph, 0.0, -ph) * dsg, problem.mesh)
+    dseep = problem._dseep          # the rule of the seepage term (drained: its lumping points)
+    out = ngs.Integrate(cs * open_ * IfPos(ph, ph, 0.0) * dseep, problem.mesh)
+    inn = ngs.Integrate(cs * open_ * IfPos(ph, 0.0, -ph) * dseep, problem.mesh)
     return float(out), float(inn)
 
 

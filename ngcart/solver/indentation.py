@@ -50,6 +50,16 @@ default; for the penalty {g < 0}): with the active-set loop it is updated togeth
 so the sealed set is the contact set of the converged step.  ``seal="predicted"`` freezes it at the predicted state of
 the step instead (the contact set extrapolated from the previous steps).
 
+``drainage="seepage"`` (default) integrates that term with a Gauss rule and switches it at the
+Gauss points.  ``drainage="drained"`` imposes p = 0 instead: the same switched term, lumped at
+the Gauss-Lobatto points of the pressure's order (for k = 1 the surface nodes; for k these are
+the k + 1 points that fix a degree-k p on a segment) with c_s = DRAINED_FACTOR k0 / h_c, so p
+vanishes at every free point to ~1/DRAINED_FACTOR of the pore pressures and a point is sealed
+when it is in contact itself.  Why not a large ``seepage``: the segment that contains the
+contact edge usually has two or more free Gauss points, and a large c_s forces the degree-k p
+to vanish at all of them, i.e. on the whole segment: up to one element of the contact zone
+drains (measured: 3 % lower force in the hold at h_c = 0.1 mm, docs/validation_febio.md).
+
 Observables: force (vertical contact force, N/mm, compression positive), delta (= d),
 fluid_force (pore-pressure share W_p of the contact load: int_contact p (cof F N)_y dA),
 contact_edges() (left/right end of the contact zone in current coordinates).
@@ -92,6 +102,10 @@ SLIDE_CFL = 0.5
 #: accepted violation of the contact conditions at a node sitting at the switch (relative)
 CONTACT_TOL = 1e-5
 CONTACTS = ("lagrange", "penalty")
+#: seepage: Robin condition Q.n = c_s p (Gauss points); drained: p = 0 at the free points
+DRAINAGES = ("seepage", "drained")
+#: drained: c_s = DRAINED_FACTOR k0 / h_c, i.e. p at a free point ~ 1e-6 of the pore pressures
+DRAINED_FACTOR = 1e6
 #: implicit: sealed on the contact set of the step; predicted: on the predicted contact set;
 #: none: no switching (the top drains under the indenter too; for comparison only)
 SEALS = ("implicit", "predicted", "none")
@@ -130,6 +144,7 @@ class IndentationProblem:
                  path: SlidePath | None = None, seal: str = "implicit", force_factor: float = 1.0,
                  solver: str | None = None, jit: bool = False, contact_bonus_order: int = 4,
                  slide_cfl: float = SLIDE_CFL, contact_tol: float = CONTACT_TOL,
+                 drainage: str = "seepage",
                  top: str = "top", sides: str = "left|right", bottom: str = "bottom"):
         if order < 1:
             raise ValueError("order k must be >= 1 (Taylor-Hood P(k+1)-P(k))")
@@ -137,7 +152,10 @@ class IndentationProblem:
             raise ValueError(f"seal must be one of {SEALS}")
         if contact not in CONTACTS:
             raise ValueError(f"contact must be one of {CONTACTS}")
+        if drainage not in DRAINAGES:
+            raise ValueError(f"drainage must be one of {DRAINAGES}")
         self.mesh, self.model, self.order, self.contact = mesh, model, order, contact
+        self.drainage = drainage
         self.axisymmetric, self.thickness, self.force_factor = False, thickness, force_factor
         self.radius, self.seal, self.solver = float(radius), seal, solver
         self._compiled = IntegrandCompiler(jit)     # jit: machine-code integrands
@@ -164,6 +182,8 @@ class IndentationProblem:
         self.state_seal = GridFunction(self.X)   # ... and the sealed set (seal="predicted")
         self.load = Parameter(0.0)             # indenter force of the computational domain (N/mm)
         self.xc = Parameter(self.path(0.0))    # indenter centre x (mm)
+        if drainage == "drained":
+            seepage = DRAINED_FACTOR * self.model.values["k0"] / self.h_contact
         self.c_free = Parameter(float(seepage))
         self.eps = Parameter(self._penalty_value())
         self._lam_floor = Parameter(1e-12 * self.model.values["E"])
@@ -175,10 +195,12 @@ class IndentationProblem:
         self.top_length = ngs.Integrate(CF(1), mesh, BND, definedon=mesh.Boundaries(top))
         self._force_control = False
         self._lobatto_xy = self._surface_points(lobatto_points(order + 1)[0], unique=True)
-        # Gauss rule of the switched seepage and of the fluid load support: the sealed set is
-        # checked at exactly these points
+        # Gauss rule of the fluid load support, and rule of the switched seepage (the same
+        # Gauss rule, or the lumping points of drainage="drained"): the sealed set is checked
+        # at exactly the seepage points
         self._seal_rule = IntegrationRule(SEGM, 2 * order + 2 + contact_bonus_order)
-        self._seal_xy = self._surface_points(np.array([p[0] for p in self._seal_rule.points]),
+        self._seep_rule = lobatto_rule(order) if drainage == "drained" else self._seal_rule
+        self._seal_xy = self._surface_points(np.array([p[0] for p in self._seep_rule.points]),
                                              unique=False)
         self.stats = {"active_set_updates": 0, "degenerate_accepts": 0}
         self._build_forms()
@@ -264,6 +286,7 @@ class IndentationProblem:
         self.a_darcy += self._compiled(terms["darcy"]) * dx
         g, n = self.gap(u, d)
         dsg = ds(self.top, intrules={SEGM: self._seal_rule})
+        self._dseep = ds(self.top, intrules={SEGM: self._seep_rule})
         f_load = self.load / self.top_length
         if self.contact == "lagrange":
             self.ds_contact = ds(self.top, intrules={SEGM: lobatto_rule(self.order + 1)})
@@ -286,12 +309,13 @@ class IndentationProblem:
             cs_top = IfPos(self._contact_arg(us, ls, dss), 0, self.c_free)
         else:
             cs_top = self.c_free
-        seep_top = self._compiled(-fc.theta * cs_top * p * q, heavy=False) * dsg
+        seep_top = self._compiled(-fc.theta * cs_top * p * q, heavy=False) * self._dseep
         for form in (a, self.a_bnd):
             form += contact
             form += seep_top
         if self.sides:
-            seep_sides = self._compiled(-fc.theta * self.c_free * p * q, heavy=False) * ds(self.sides)
+            seep_sides = self._compiled(-fc.theta * self.c_free * p * q, heavy=False) * ds(
+                self.sides, intrules={SEGM: self._seep_rule})
             a += seep_sides
             self.a_darcy += seep_sides
         self.a = a
@@ -430,7 +454,7 @@ class IndentationProblem:
         return self._gf_scratch
 
     def seal_status(self):
-        """(lam, sealed) at the Gauss points of the switched seepage (contact="lagrange")."""
+        """(lam, sealed) at the points of the switched seepage (contact="lagrange")."""
         if self.contact != "lagrange" or self.seal != "implicit":
             return np.zeros(0), np.zeros(0, dtype=bool)
         xy = self._seal_xy
@@ -967,7 +991,7 @@ def build_indentation(specimen, test, model, *, maxh=None, order=2, runs=(), jit
                              "shorter stroke")
     mesh = geometries.indentation_strip(L, h, maxh=hc, fine_maxh=hf, fine_zone=zone,
                                         fine_depth=min(h, h / 3), quads=quads)
-    if hasattr(test, "option"):                 # [test] seepage, contact, penalty_factor
-        for key in ("seepage", "contact", "penalty_factor"):
+    if hasattr(test, "option"):                 # [test] seepage, drainage, contact, penalty_factor
+        for key in ("seepage", "drainage", "contact", "penalty_factor"):
             device.setdefault(key, test.option(key))
     return IndentationProblem(mesh, model, radius=R, thickness=h, order=order, jit=jit, **device)

@@ -28,11 +28,11 @@ def test_two_second_ramp_agrees_with_febio(tmp_path):
     """The 2 s ramp of FEBio's benchmark, drained, on a coarse mesh (hf 0.2 mm, order 1,
     rtol 1e-3): the whole force curve within 1 % of FEBio's peak (0.3104 N/mm) of FEBio's.
 
-    Why 1 %: the study (docs/validation_febio.md) finds ngcart's converged curve within 0.5 % of
-    the peak of FEBio's and accounts for that by FEBio's discretisation (its own mesh step
-    0.48 % at the peak; backward Euler in the hold); ngcart's coarse-mesh error adds up to
-    0.3 %.  The new user's set-up (seepage 100 for p = 0) misses this by 2.8 % at hf 0.2
-    (2.1 % at hf 0.1): the test fails if the drained surface loses its meaning."""
+    Why 1 %: the study (docs/validation_febio.md) finds ngcart's converged curve (hf 0.025)
+    within 0.46 % of the peak of FEBio's, which FEBio's own discretisation accounts for (its
+    mesh +0.48 % at the peak, backward Euler +0.19 % in the hold, penalty -0.17 %); hf 0.2 adds
+    ngcart's coarse-mesh error (measured 0.74 % in all), and 1 % is the issue's target.  The
+    new user's set-up (seepage 100 for p = 0) misses it: 2.85 % at hf 0.2, 2.11 % at hf 0.1."""
     data = study.run_case(2.0, study.base(hf=0.2), tmp_path, log=lambda *a: None)
     cmp = study.compare(data, 2.0)
     assert cmp["max_abs_diff_pct_of_peak"] < TOLERANCE_PCT, cmp["max_abs_diff_pct_of_peak"]

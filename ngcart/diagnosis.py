@@ -22,7 +22,6 @@ is left that no move explains), else "noise".
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np

@@ -224,6 +224,27 @@ def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
             "recovery": recovery, "wall_time": wall}
 
 
+CONTROL = HiddenCase("base model", CONFINED, (), dict(E=0.5, k0=0.02), dict(E=0.4, k0=0.03))
+
+
+def false_positives(seeds, *, case: HiddenCase = CONTROL, log=None) -> list[tuple]:
+    """The whole loop on base-model data, one noise seed at a time: (seed, verdict, moves
+    accepted) of every seed on which ``improve`` adds anything or does not end on "noise"."""
+    from .improve import improve
+    from .sensitivity import ForwardBank
+    wrong = []
+    for k, seed in enumerate(seeds):
+        data = synthetic(case, seed=seed)
+        imp = improve(data, base_spec(case), bank=ForwardBank(data, case.options, rtol=case.rtol),
+                      candidates=builtin_effects())
+        if len(imp.stages) > 1 or imp.verdict != "noise":
+            wrong.append((seed, imp.verdict, [s.move.name for s in imp.stages[1:]]))
+        if log:
+            log(f"control seed {seed} ({k + 1}/{len(seeds)}): {imp.verdict}, "
+                f"{len(imp.stages) - 1} move(s) accepted")
+    return wrong
+
+
 def problems(result: dict, case: HiddenCase, *, alpha: float = 0.01, final_rms: float = 1.3,
              z_max: float = 3.0) -> list[str]:
     """What the in-family proof requires, as a list of failures (empty: the case passes).

@@ -22,7 +22,8 @@ import json
 import time
 
 import ngcart.effects  # noqa: F401
-from ngcart.hidden import (CASES, EXTRA_CASES, OUT_OF_FAMILY, honesty_problems, problems, run_case)
+from ngcart.hidden import (CASES, EXTRA_CASES, OUT_OF_FAMILY, false_positives, honesty_problems, problems,
+                           run_case)
 
 HEADER = ("| case | first move named | moves accepted | rms/noise before -> after | held-out before -> after "
           "| worst parameter abs(z) | verdict | passes | wall |")
@@ -73,18 +74,8 @@ def main():
             print(row(r, case, oof), flush=True)
             out.append({kk: v for kk, v in r.items() if kk != "improvement"})
     if args.controls:
-        from ngcart.hidden import HiddenCase, base_spec, builtin_effects, experiment, synthetic
-        from ngcart.improve import improve
-        from ngcart.sensitivity import ForwardBank
-        base = HiddenCase("base model", experiment("confined-compression", (5.0, 50.0)), (),
-                          dict(E=0.5, k0=0.02), dict(E=0.4, k0=0.03))
-        t0, wrong = time.perf_counter(), []
-        for seed in range(100, 100 + args.control_seeds):
-            data = synthetic(base, seed=seed)
-            imp = improve(data, base_spec(base), bank=ForwardBank(data, base.options, rtol=base.rtol),
-                          candidates=builtin_effects())
-            if len(imp.stages) > 1 or imp.verdict != "noise":
-                wrong.append((seed, imp.verdict, [s.move.name for s in imp.stages[1:]]))
+        t0 = time.perf_counter()
+        wrong = false_positives(range(100, 100 + args.control_seeds), log=print)
         n = args.control_seeds
         print(f"\nfalse-positive rate on base-model data (improve adds anything or does not end on "
               f"noise): {len(wrong)}/{n} = {len(wrong) / n:.1%} {wrong} ({time.perf_counter() - t0:.0f} s)")

@@ -16,14 +16,14 @@ import ngcart.effects  # noqa: F401
 from ngcart.diagnosis import diagnose
 from ngcart.effects import REGISTRY, Effect
 from ngcart.fitting import fit
-from ngcart.hidden import HiddenCase, base_spec, builtin_effects, experiment, synthetic
+from ngcart.hidden import (CONTROL, HiddenCase, base_spec, builtin_effects, experiment, false_positives,
+                           synthetic)
 from ngcart.improve import improve
 from ngcart.model import Biphasic
 from ngcart.parameters import Param
 from ngcart.sensitivity import ForwardBank
 
-BASE = HiddenCase("base model", experiment("confined-compression", (5.0, 50.0)), (), dict(E=0.5, k0=0.02),
-                  dict(E=0.4, k0=0.03))
+BASE = CONTROL
 
 
 def verdict_on_base_data(seed):
@@ -42,13 +42,7 @@ def test_base_model_data_give_the_verdict_noise():
 @pytest.mark.slow
 def test_false_positive_rate_over_40_seeded_repeats():
     """The whole loop on 40 noise seeds of base-model data: at most 5 % may add anything."""
-    added = []
-    for seed in range(100, 140):
-        data = synthetic(BASE, seed=seed)
-        imp = improve(data, base_spec(BASE), bank=ForwardBank(data, BASE.options, rtol=BASE.rtol),
-                      candidates=builtin_effects())
-        if len(imp.stages) > 1 or imp.verdict != "noise":
-            added.append((seed, imp.verdict, [s.move.name for s in imp.stages[1:]]))
+    added = false_positives(range(100, 140))
     rate = len(added) / 40
     print(f"\nfalse-positive rate on base-model data (improve adds anything or does not end on noise): "
           f"{len(added)}/40 = {rate:.1%} {added}")

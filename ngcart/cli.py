@@ -6,6 +6,7 @@ stderr with exit status 2, never as a traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -107,6 +108,37 @@ def _times(text: str) -> tuple:
     return tuple(sorted(ts))
 
 
+# ----------------------------------------------------------------------------- resolution
+
+
+def resolution_args(p) -> None:
+    """--accuracy, the expert overrides --maxh/--order/--rtol/--layers and --jit/--no-jit, for
+    every command that runs the solver (defaults: ngcart.resolution.TABLE)."""
+    from .resolution import ACCURACIES, DEFAULT_ACCURACY
+    g = p.add_argument_group("resolution (defaults: the verified table of docs/resolution.md)")
+    g.add_argument("--accuracy", choices=ACCURACIES, default=None,
+                   help=f"target accuracy of the outputs (default {DEFAULT_ACCURACY}): picks mesh, "
+                        "order and time tolerance a convergence study verified for this test kind")
+    g.add_argument("--maxh", type=_length, default=None, metavar="MM",
+                   help="override: element size in mm (indentation: under the indenter)")
+    g.add_argument("--order", type=_order, default=None, metavar="K",
+                   help="override: Taylor-Hood order k (u: k+1, p: k), 1..6")
+    g.add_argument("--rtol", type=_rtol, default=None, metavar="TOL",
+                   help="override: relative local error per time step")
+    g.add_argument("--layers", type=_positive_int("a number of layers"), default=None, metavar="N",
+                   help="override: element layers of a confined-compression column")
+    g.add_argument("--jit", action=argparse.BooleanOptionalAction, default=None,
+                   help="machine-code integrands (default: on for indentation when a C++ "
+                        "compiler is present)")
+
+
+def resolution_of(args, experiment, spec):
+    """The :class:`ngcart.resolution.Chosen` of the parsed options (--accuracy and overrides)."""
+    from .resolution import choose
+    return choose(experiment, spec, accuracy=args.accuracy, maxh=args.maxh, order=args.order,
+                  rtol=args.rtol, layers=args.layers, jit=args.jit)
+
+
 # ----------------------------------------------------------------------------- simulate
 
 
@@ -118,12 +150,7 @@ def _add_simulate(sub) -> None:
     p.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml")
     p.add_argument("--model", required=True, type=Path, metavar="MODEL.toml")
     p.add_argument("--out", required=True, type=Path, metavar="DIR")
-    p.add_argument("--maxh", type=_length, default=None, metavar="MM",
-                   help="maximum mesh size in mm (default: chosen by the solver)")
-    p.add_argument("--order", type=_order, default=2, metavar="K", help="polynomial order (default 2)")
-    p.add_argument("--rtol", type=_rtol, default=1e-3, metavar="TOL",
-                   help="relative local error per time step of the force (default 1e-3; "
-                        "about that fraction of the peak over the whole curve)")
+    resolution_args(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted run from DIR/checkpoints (finished runs are "
@@ -196,8 +223,18 @@ def cmd_simulate(args) -> int:
                          where="ngcart simulate", fix=f"remove them for a {experiment.test.kind} test")
     if args.resume or kw:
         kw.update(out=out, resume=args.resume)
-    results = simulate_experiment(experiment, spec, maxh=args.maxh, order=args.order,
-                                  rtol=args.rtol, progress=not args.quiet, **kw)
+    res = resolution_of(args, experiment, spec)
+    integrands = []
+    say = (lambda m: None) if args.quiet else (lambda m: print(f"ngcart: {m}", flush=True))
+    say(res.line())
+
+    def log(m):
+        integrands.append(m.partition(": ")[2])
+        say(f"{m} ({res.jit_reason})")
+    results = simulate_experiment(experiment, spec, maxh=res.maxh, order=res.order, rtol=res.rtol,
+                                  layers=res.layers, jit=res.jit, progress=not args.quiet,
+                                  log=log, **kw)
+    res = dataclasses.replace(res, integrands=integrands[0] if integrands else "")
     out.mkdir(parents=True, exist_ok=True)
     unit = experiment.specimen.force_unit
     write_prediction_csv(out / "prediction.csv", results, unit)
@@ -208,7 +245,8 @@ def cmd_simulate(args) -> int:
                        "geometry": experiment.specimen.geometry, "kind": experiment.test.kind,
                        "control": experiment.test.control},
         "model": model_summary(spec, registry_catalog),
-        "mesh": {"maxh_mm": args.maxh, "order": args.order},
+        "mesh": {"maxh_mm": res.maxh, "order": res.order},
+        "resolution": res.summary(),
         "runs": [run_summary(r, unit) for r in results],
     })
     written = ["prediction.csv", "summary.json", plot_curves(out / "force.png", results, experiment).name]

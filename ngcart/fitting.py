@@ -186,6 +186,8 @@ class FitResult:
                           "sensitivities": self.sensitivity,
                           "wall_time_s": self.wall_time},
             "log": list(self.log),
+            **({"resolution": self.bank.resolution} if self.bank is not None
+               and self.bank.resolution else {}),
         }
 
     def report(self) -> str:
@@ -217,6 +219,8 @@ class FitResult:
                 if a > 0.1 and np.isfinite(c):
                     lines.append(f"    C({x}, {y}) = {c:+.3f}")
         lines.append(f"[[Identifiability]] {self.identifiability['verdict']}")
+        if self.bank is not None and self.bank.resolution:
+            lines.append(f"[[Resolution]] {self.bank.resolution['statement']}")
         if self.log:
             lines.append("[[Log]]")
             lines += [f"    {m}" for m in self.log]

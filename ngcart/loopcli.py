@@ -24,6 +24,7 @@ def _mesh_args(p, rtol: float = 3e-4):
 
 
 def _loop_args(p):
+    from .cli import resolution_args
     p.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml")
     p.add_argument("--model", required=True, type=Path, metavar="MODEL.toml")
     p.add_argument("--out", required=True, type=Path, metavar="DIR")
@@ -33,7 +34,7 @@ def _loop_args(p):
     p.add_argument("--noise", default=None, metavar="SIGMA",
                    help='noise sigma of the observable, e.g. "0.005 N" (default: the experiment '
                         "file's noise, else estimated from the data)")
-    _mesh_args(p)
+    resolution_args(p)
     p.add_argument("--quiet", action="store_true", help="print only the summary")
 
 
@@ -47,7 +48,6 @@ def _inputs(args):
     from .effects import catalog
     from .experiment import load_experiment
     from .modelfile import load_model
-    from .sensitivity import ForwardBank
     from .units import to_internal
     experiment = load_experiment(args.experiment)
     spec = load_model(args.model, catalog)
@@ -56,8 +56,31 @@ def _inputs(args):
     if args.noise is not None:
         dim = experiment.specimen.force_dimension if experiment.test.control == "displacement" else "length"
         noise = to_internal(args.noise, dim, where="--noise")
-    bank = ForwardBank(experiment, _options(args), rtol=args.rtol)
+    bank = _bank(args, experiment, spec)
     return experiment, spec, free, noise, bank
+
+
+def _bank(args, experiment, spec):
+    """The ForwardBank at the resolution of --accuracy and the overrides (ngcart.resolution),
+    its problem for ``spec`` built now so that the line on the integrands comes first."""
+    import dataclasses
+
+    from .cli import resolution_of
+    from .fitting import check_data
+    from .sensitivity import ForwardBank
+    from .setups import MeshOptions
+    check_data(experiment)              # data errors before the mesh and forms are built
+    res = resolution_of(args, experiment, spec)
+    log = _log(args)
+    if log:
+        log(res.line())
+    options = MeshOptions(maxh=res.maxh, order=res.order, layers=res.layers).check()
+    bank = ForwardBank(experiment, options, rtol=res.rtol, jit=res.jit)
+    integrands = bank.get(spec.kinematics, spec.effects, spec.options).problem.integrands
+    if log:
+        log(f"integrands: {integrands} ({res.jit_reason})")
+    bank.resolution = dataclasses.replace(res, integrands=integrands).summary()
+    return bank
 
 
 def _log(args):

@@ -46,9 +46,11 @@ class ForwardBank:
     """
 
     def __init__(self, experiment, options: MeshOptions = MeshOptions(), *, rtol: float = 1e-4,
-                 newton_tol: float = 1e-10, jit: bool = False):
+                 newton_tol: float = 1e-10, jit: bool = False, resolution: dict | None = None):
         self.experiment, self.options = experiment, options
         self.rtol, self.newton_tol, self.jit = rtol, newton_tol, jit
+        #: how the resolution was chosen (ngcart.resolution.Chosen.summary()), for the reports
+        self.resolution = resolution
         self._models: dict = {}
         self._parent: ForwardBank | None = None
         self._indices: tuple = ()
@@ -72,7 +74,7 @@ class ForwardBank:
         import dataclasses
         runs = tuple(root.experiment.runs[i] for i in indices)
         sub = ForwardBank(dataclasses.replace(root.experiment, runs=runs), root.options, rtol=root.rtol,
-                          newton_tol=root.newton_tol, jit=root.jit)
+                          newton_tol=root.newton_tol, jit=root.jit, resolution=root.resolution)
         sub._parent, sub._indices = root, indices
         return sub
 

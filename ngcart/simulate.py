@@ -88,13 +88,15 @@ def _fls_at_peak(traj) -> float:
 
 
 def simulate_experiment(experiment, model_spec, *, maxh=None, order: int = 2, rtol: float = 1e-3,
-                        progress: bool = True, jit: bool = False, out=None, resume: bool = False,
-                        indentation: IndentationOutputs | None = None) -> list[RunResult]:
+                        layers: int | None = None, progress: bool = True, jit: bool = False,
+                        out=None, resume: bool = False,
+                        indentation: IndentationOutputs | None = None, log=None) -> list[RunResult]:
     """Simulate every run of ``experiment`` with the model (a ModelSpec or a Biphasic).
 
     out: folder for checkpoints, finished-run records and VTU files (``out/checkpoints``,
     ``out/vtu``); resume: continue from them.  indentation: what indentation runs record
-    (default :class:`IndentationOutputs`)."""
+    (default :class:`IndentationOutputs`).  log: called once with how the integrands are
+    evaluated (machine code or interpreted) after the problem is built."""
     from .errors import InputError
     model = as_model(model_spec)
     ckpt_dir = Path(out) / "checkpoints" if out is not None else None
@@ -107,7 +109,10 @@ def simulate_experiment(experiment, model_spec, *, maxh=None, order: int = 2, rt
                              fix="run without --resume first (checkpoints are written every 50 "
                                  "steps; finished runs are kept)")
     problem = build_problem(experiment.specimen, experiment.test, model,
-                            MeshOptions(maxh=maxh, order=order), jit=jit, runs=experiment.runs)
+                            MeshOptions(maxh=maxh, order=order, layers=layers), jit=jit,
+                            runs=experiment.runs)
+    if log is not None:
+        log(f"integrands: {problem.integrands}")
     indent = experiment.test.kind == "indentation"
     options = indentation or IndentationOutputs()
     results = []

@@ -129,7 +129,9 @@ class Improvement:
                 "discrepancy": self.discrepancy, "competing_moves": [t.to_dict() for t in self.competing],
                 "not_taken": [t.to_dict() for t in self.tried], "acceptance_rms_over_noise": self.far,
                 "noise": {"sigma": f.noise, "unit": f.unit, "source": f.noise_source},
-                "wall_time_s": self.wall_time, "log": list(self.log)}
+                "wall_time_s": self.wall_time, "log": list(self.log),
+                **({"resolution": f.bank.resolution} if f.bank is not None and f.bank.resolution
+                   else {})}
 
     def report(self) -> str:
         lines = ["[[Improve]] stage by stage"]

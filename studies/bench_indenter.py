@@ -46,7 +46,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np
 import ngsolve as ngs
 
-from ngcart import paper
+from ngcart import paper, resolution
 from ngcart.model import Biphasic
 from ngcart.setups import MeshOptions, build_problem
 from ngcart.solver import stepper
@@ -61,7 +61,9 @@ H = paper.THICKNESS
 #: full 182 s run every reported output at rtol 3e-3 is within 0.3 % of rtol 3e-4 (README).
 #: The slide keeps rtol 1e-3: its steps are set by the slide limit (rtol 1e-2...1e-3 moved every
 #: value by <= 0.12 %, 201-229 steps).
-RESOLUTION = {"i": {"hf": 0.1, "rtol": 3e-3}, "ii": {"hf": 0.3, "rtol": 1e-3}}
+#: Read from the one table of ngcart.resolution (the command line's 1 % defaults).
+RESOLUTION = {k: {"hf": r.maxh, "rtol": r.rtol} for k, r in
+              (("i", resolution.row("indentation", "1%")), ("ii", resolution.row("sliding", "1%")))}
 #: True when the run uses the settings the targets refer to (RESOLUTION, order 1)
 OFFICIAL = [True]
 

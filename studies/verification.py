@@ -1,9 +1,10 @@
-"""Tight verification against the closed forms: max error over the whole curve <= 1e-3 of the peak.
+"""Verification against the closed forms at every confined and unconfined row of the resolution
+table (ngcart.resolution.TABLE: fast, 1 %, 0.1 %): max error over the whole curve / peak.
 
-Each case (ngcart.verification) is run at the coarse test settings and at tight settings; the
-table gives the max error over every accepted time step, the error away from the first 0.1 s
-after each jump of the loading rate (where the drained surface has a sqrt(t) boundary layer),
-steps, dofs and wall time.
+Each case (ngcart.verification) is run at its kind's rows; the table gives the max error over
+every accepted time step, the error away from the first 0.1 s after each jump of the loading
+rate (where the drained surface has a sqrt(t) boundary layer), steps, dofs and wall time, and
+whether the row's accuracy holds.  tests/test_resolution.py runs the same rows.
 
     python studies/verification.py
 """
@@ -13,34 +14,43 @@ import argparse
 
 import numpy as np
 
+from ngcart import resolution
 from ngcart.setups import MeshOptions
 from ngcart.verification import CASES, run_case
 
-SETTINGS = {
-    "coarse (tests)": ({}, MeshOptions(order=2), 1e-3),
-    "tight": ({"confined-ramp": MeshOptions(order=3, layers=24, grading=100.0),
-               "confined-creep": MeshOptions(order=3, layers=24, grading=100.0)},
-              MeshOptions(order=2, maxh=0.2), 1e-5),
-}
+#: accuracy label -> fraction of the peak the max error must stay under
+BOUND = {"fast": 1e-2, "1%": 1e-2, "0.1%": 1e-3}
+
+
+def case_kind(name: str) -> str:
+    """The resolution table's kind of a verification case."""
+    return "confined-compression" if name.startswith("confined") else "unconfined-compression"
+
+
+def options(r) -> MeshOptions:
+    """The MeshOptions of a table row."""
+    return MeshOptions(maxh=r.maxh, order=r.order, layers=r.layers)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.parse_args(argv)
     print(f"{'case':26s} {'settings':15s} {'k':>2s} {'dofs':>5s} {'steps':>5s} {'wall[s]':>7s} "
-          f"{'max err/peak':>12s} {'away from jumps':>15s}")
+          f"{'max err/peak':>12s} {'away from jumps':>15s} accuracy")
     out = {}
-    for label, (special, default, rtol) in SETTINGS.items():
+    for acc in resolution.ACCURACIES:
         for name, make in CASES.items():
-            opts = special.get(name, default)
-            res = run_case(make(), opts, rtol=rtol)
+            r = resolution.row(case_kind(name), acc)
+            opts = options(r)
+            res = run_case(make(), opts, rtol=r.rtol)
             t = res.trajectory.time
             away = (t > 0.1) & (np.abs(t - 2.0) > 0.1)
             err_away = np.max(np.abs(res.observed - res.exact)[away]) / np.max(np.abs(res.exact))
             s = res.stats
-            print(f"{name:26s} {label:15s} {opts.order:2d} {s['dofs']:5d} {s['steps']:5d} "
-                  f"{s['wall_time']:7.2f} {res.max_error:12.2e} {err_away:15.2e}")
-            out[(name, label)] = res.max_error
+            ok = "ok" if res.max_error < BOUND[acc] else "NOT MET"
+            print(f"{name:26s} {acc:15s} {opts.order:2d} {s['dofs']:5d} {s['steps']:5d} "
+                  f"{s['wall_time']:7.2f} {res.max_error:12.2e} {err_away:15.2e} {ok}")
+            out[(name, acc)] = res.max_error
     return out
 
 

@@ -91,7 +91,11 @@ def test_simulate_writes_csv_json_png(files, fake_solver, capsys):
     assert len(rows) == 1 + 2 * 50 and {r[0] for r in rows[1:]} == {"ramp 5 s", "measured"}
 
     s = json.loads((out / "summary.json").read_text())
-    assert set(s) == {"ngcart_version", "experiment", "model", "mesh", "runs"}
+    assert set(s) == {"ngcart_version", "experiment", "model", "mesh", "resolution", "runs"}
+    res = s["resolution"]      # the table's confined 1 % row, --maxh and --order overridden
+    assert (res["accuracy"], res["kind"], res["rtol"], res["layers"]) == ("1%", "confined-compression", 1e-3, 12)
+    assert res["overridden"] == ["--maxh", "--order"] and res["source"] == "studies/verification.py"
+    assert res["jit"] is False and "resolution: 1 % of the force" in res["statement"]
     assert s["ngcart_version"] not in ("", "unknown")
     assert s["experiment"]["name"] == "plug 3, confined"
     assert s["model"]["parameters"]["E"] == {"value": 0.5, "unit": "MPa"}
@@ -161,6 +165,9 @@ def test_force_control_also_plots_displacement(files, fake_solver, capsys):
     code, out, err = run_main(capsys, "simulate", files / "exp.toml", "--model", files / "model.toml",
                               "--out", files / "res")
     assert code == 0 and err == ""
-    assert out == f"ngcart: wrote prediction.csv, summary.json, force.png, displacement.png to {files / 'res'}\n"
+    lines = out.splitlines()
+    assert lines[0].startswith("ngcart: resolution: 1 % of the force (or creep) curve (confined-compression: "
+                               "12 layers, order 2, rtol 0.001), from studies/verification.py")
+    assert lines[-1] == f"ngcart: wrote prediction.csv, summary.json, force.png, displacement.png to {files / 'res'}"
     assert (files / "res" / "displacement.png").read_bytes()[:4] == b"\x89PNG"
     assert fake_solver[0]["experiment"].drive_quantity == "force" and fake_solver[0]["progress"] is True

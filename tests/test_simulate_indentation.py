@@ -34,7 +34,7 @@ E = "0.44 MPa"
 nu = 0.125
 k0 = "0.02943 mm^4/(N s)"
 """
-ARGS = ["--maxh", "0.3", "--order", "1", "--rtol", "1e-2", "--quiet"]
+ARGS = ["--maxh", "0.3", "--order", "1", "--rtol", "1e-2", "--no-jit", "--quiet"]
 
 
 @pytest.fixture(scope="module")

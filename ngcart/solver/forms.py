@@ -89,8 +89,18 @@ class IntegrandCompiler:
 
     def __init__(self, jit: bool = False):
         self.jit = bool(jit)
+        self.requested = self.jit
         self._done: dict = {}           # id(cf) -> (cf, compiled); cf kept alive so ids stay unique
         self.machine_code = 0           # integrands compiled to machine code
+        self.failure: str | None = None  # why compiling to machine code failed (then interpreted)
+
+    def describe(self) -> str:
+        """Which evaluation the integrands use, in a few words (for the one line of the CLI)."""
+        if self.machine_code and self.failure is None:
+            return f"machine code ({self.machine_code} integrands compiled)"
+        if self.failure is not None:
+            return f"interpreted (compiling to machine code failed: {self.failure})"
+        return "interpreted (NGSolve's Compile())"
 
     def __call__(self, cf, *, heavy: bool = True):
         hit = self._done.get(id(cf))
@@ -103,6 +113,7 @@ class IntegrandCompiler:
                     out = cf.Compile(realcompile=True, wait=True)
                 self.machine_code += 1
             except Exception as e:      # no C++ compiler or headers: NGSolve raises
+                self.failure = " ".join(str(e).split())[:200]
                 warnings.warn(f"jit: compiling an integrand to machine code failed ({e}); "
                               "using NGSolve's interpreted evaluation instead", stacklevel=2)
                 self.jit = False

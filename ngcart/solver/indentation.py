@@ -696,6 +696,11 @@ class IndentationProblem:
     def ndof(self) -> int:
         return self.X.ndof
 
+    @property
+    def integrands(self) -> str:
+        """How the integrands are evaluated: machine code or interpreted (IntegrandCompiler)."""
+        return self._compiled.describe()
+
 
 class ActiveSetNewton(Newton):
     """Semi-smooth Newton for the collocated contact conditions, as a primal-dual active-set

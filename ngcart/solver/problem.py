@@ -152,3 +152,8 @@ class BiphasicProblem:
     @property
     def ndof(self) -> int:
         return self.X.ndof
+
+    @property
+    def integrands(self) -> str:
+        """How the integrands are evaluated: machine code or interpreted (IntegrandCompiler)."""
+        return self._compiled.describe()

@@ -32,6 +32,46 @@ def version() -> str:
         return "unknown"
 
 
+def _bad(problem: str, fix: str) -> argparse.ArgumentTypeError:
+    """An argparse type error that carries its fix (ArgumentParser.error splits it off)."""
+    return argparse.ArgumentTypeError(f"{problem}. Fix: {fix}")
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with ngcart's error line: every command-line error raises InputError
+    ``<option or command>: <problem>. Fix: <fix>`` (printed by :func:`main`, exit 2) instead of
+    argparse's usage text."""
+
+    def error(self, message):
+        import re
+        problem, _, fix = message.partition(". Fix: ")
+        where = self.prog
+        m = re.match(r"argument ([^:]+): (.*)", problem, re.S)
+        if m:
+            where, problem = m.group(1).split("/")[0], m.group(2)
+        if not fix:
+            fix = _usage_fix(self.prog, where, problem)
+        raise InputError(problem, where=where, fix=fix)
+
+
+def _usage_fix(prog: str, where: str, problem: str) -> str:
+    """The fix of an argparse message without one (missing, unknown or misspelt arguments)."""
+    import re
+    from .tomlio import closest
+    m = re.match(r"invalid choice: '([^']*)' \(choose from (.*)\)", problem)
+    if m:
+        allowed = [c.strip(" '") for c in m.group(2).split(",")]
+        near = closest(m.group(1), allowed)
+        return (f"did you mean '{near}'? " if near else "") + f"choose one of {', '.join(allowed)}"
+    if problem.startswith("the following arguments are required"):
+        return f"give {problem.split(': ', 1)[1]} (see '{prog} --help')"
+    if problem.startswith("expected one argument"):
+        return f"give a value after {where}"
+    if problem.startswith("unrecognized arguments"):
+        return f"remove them or check the spelling (see '{prog} COMMAND --help')"
+    return f"see '{prog} --help'"
+
+
 def _quantity(dimension: str):
     """argparse type: a positive finite quantity of ``dimension`` in internal units, given as a
     bare number ("0.2") or with a unit ("0.2 mm", "500 ms")."""
@@ -43,9 +83,11 @@ def _quantity(dimension: str):
             try:
                 v = to_internal(text, dimension)
             except InputError as e:
-                raise argparse.ArgumentTypeError(e.problem) from None
+                raise _bad(e.problem, e.fix or f"give a positive {dimension}, e.g. "
+                           + ('"0.1 mm"' if dimension == "length" else '"2 s"')) from None
         if not v > 0 or not np.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{text!r} is not a positive {dimension}")
+            raise _bad(f"{text!r} is not a positive {dimension}",
+                       f"give a {dimension} > 0, e.g. " + ('"0.1 mm"' if dimension == "length" else '"2 s"'))
         return v
     return parse
 
@@ -60,24 +102,49 @@ def _rtol(text: str) -> float:
     except ValueError:
         v = float("nan")
     if not 1e-8 <= v <= 0.1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a tolerance in [1e-8, 0.1]")
+        raise _bad(f"{text!r} is not a tolerance in [1e-8, 0.1]",
+                   "give a relative tolerance such as 1e-3 (or use --accuracy)")
     return v
 
 
-def _positive_int(what: str):
-    """argparse type: an integer >= 1 (``what`` names it in the message)."""
+def _positive_int(what: str, low: int = 1, high: int | None = None, fix: str | None = None):
+    """argparse type: an integer in [low, high] (``what`` names it in the message)."""
     def parse(text: str) -> int:
         try:
             k = int(text)
         except ValueError:
-            k = 0
-        if k < 1:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {what} >= 1")
+            k = low - 1
+        if k < low or (high is not None and k > high):
+            bound = f">= {low}" if high is None else f"in {low}..{high}"
+            raise _bad(f"{text!r} is not {what} {bound}",
+                       fix or f"give a whole number {bound}")
         return k
     return parse
 
 
-_order = _positive_int("a polynomial order")
+_order = _positive_int("a polynomial order", 1, 6,
+                       "use --order 1 to 6 (Taylor-Hood P(k+1)-P(k); 1 or 2 are usual)")
+
+
+def _out_dir(text: str) -> Path:
+    """argparse type: an output folder: not empty, not an existing file, and creatable or
+    writable (checked before any computation, so a finished run is never lost)."""
+    import os
+    if not text.strip():
+        raise _bad("the output folder is empty", "give a folder name, e.g. --out results")
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise _bad(f"{text} is a file, not a folder", "give a folder (it is created if missing)")
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise _bad(f"{probe} is a file, so {text} cannot be created", "give another folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise _bad(f"no permission to write in {probe}", "give a folder you can write to")
+    return path
 
 
 def _number(what: str, ok):
@@ -88,12 +155,13 @@ def _number(what: str, ok):
         except ValueError:
             v = float("nan")
         if not (np.isfinite(v) and ok(v)):
-            raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
+            raise _bad(f"{text!r} is not {what}", f"give {what}")
         return v
     return parse
 
 
 _nonnegative = _number("a number >= 0", lambda v: v >= 0)
+_positive = _number("a number > 0", lambda v: v > 0)
 _fraction = _number("a fraction in [0, 1]", lambda v: 0 <= v <= 1)
 
 
@@ -102,9 +170,10 @@ def _times(text: str) -> tuple:
     try:
         ts = tuple(float(t) for t in text.split(",") if t.strip())
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of times in s") from None
+        raise _bad(f"{text!r} is not a comma-separated list of times in s",
+                   "give times in s, e.g. 2,10,180") from None
     if not ts or not all(np.isfinite(t) and t >= 0 for t in ts):
-        raise argparse.ArgumentTypeError(f"{text!r}: times must be numbers >= 0 (s)")
+        raise _bad(f"{text!r}: times must be numbers >= 0 (s)", "give times in s, e.g. 2,10,180")
     return tuple(sorted(ts))
 
 
@@ -149,7 +218,7 @@ def _add_simulate(sub) -> None:
                                    "for force control) to DIR.")
     p.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml")
     p.add_argument("--model", required=True, type=Path, metavar="MODEL.toml")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR")
+    p.add_argument("--out", required=True, type=_out_dir, metavar="DIR")
     resolution_args(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--resume", action="store_true",
@@ -312,9 +381,9 @@ def _add_depth_profile(sub) -> None:
                                    "a, b, c, eps0 and the [parameters] lines for depth_modulus, and "
                                    "write a figure like the paper's Fig. 6.")
     p.add_argument("csv", type=Path, metavar="STRAIN.csv")
-    p.add_argument("--out", type=Path, default=Path("."), metavar="DIR",
+    p.add_argument("--out", type=_out_dir, default=Path("."), metavar="DIR",
                    help="folder for depth_profile.png (default: current folder)")
-    p.add_argument("--E0", type=float, default=None, metavar="MPA",
+    p.add_argument("--E0", type=_positive, default=None, metavar="MPA",
                    help="plot E(x) in MPa for this E0 (default: E(x)/E0)")
     p.set_defaults(func=cmd_depth_profile)
 
@@ -340,31 +409,67 @@ def _commands():
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ngcart", description="Biphasic cartilage finite elements (NGSolve).")
+    p = ArgumentParser(prog="ngcart", description="Biphasic cartilage finite elements (NGSolve).")
     p.add_argument("--version", action="version", version=f"ngcart {version()}")
+    p.add_argument("--debug", action="store_true",
+                   help="show the traceback of an unexpected error (also anywhere after COMMAND)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in _commands():
         add(sub)
     return p
 
 
+BUG_REPORT = ("this is a bug in ngcart: please report it with the command line and its input "
+              "files (run again with --debug for the traceback)")
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """warnings.showwarning for the command line: ``ngcart: warning: <message>`` on one line."""
+    print(f"ngcart: warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
-    """Run the command line; returns the exit status (0 ok, 2 error)."""
-    args = parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except NgcartError as e:
-        print(f"ngcart: error: {' '.join(str(e).split())}", file=sys.stderr)
-    except OSError as e:
-        print(f"ngcart: error: {f'{e.filename}: {e.strerror}' if e.filename else e}", file=sys.stderr)
-    except KeyboardInterrupt:
-        hint = ""
-        if getattr(args, "command", None) == "simulate" and getattr(args, "out", None) is not None \
-                and (Path(args.out) / "checkpoints").is_dir():
-            hint = f"; continue with the same command and --resume (checkpoints in {args.out}/checkpoints)"
-        print(f"ngcart: interrupted{hint}", file=sys.stderr)
-        return 130
+    """Run the command line; returns the exit status (0 ok, 2 error, 130 interrupted).
+
+    Every error -- a bad option, a bad file, a solver failure, an unexpected exception (a bug;
+    its traceback with --debug) -- is one line ``ngcart: error: ...`` on stderr."""
+    import warnings
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
+    args = None
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning
+        try:
+            args = parser().parse_args(argv)
+            return args.func(args)
+        except NgcartError as e:
+            print(f"ngcart: error: {' '.join(str(e).split())}", file=sys.stderr)
+        except KeyboardInterrupt:
+            print(f"ngcart: interrupted{_resume_hint(args)}", file=sys.stderr)
+            return 130
+        except MemoryError:
+            print("ngcart: error: out of memory. Fix: a coarser mesh (a larger --maxh) or "
+                  "--accuracy fast.", file=sys.stderr)
+        except OSError as e:
+            where = f"{e.filename}: " if e.filename else ""
+            print(f"ngcart: error: {where}{e.strerror or e}. Fix: check the path and its "
+                  "permissions.", file=sys.stderr)
+        except Exception as e:
+            if debug:
+                raise
+            text = " ".join(str(e).split())[:300]
+            print(f"ngcart: error: internal error ({type(e).__name__}: {text}). Fix: {BUG_REPORT}.",
+                  file=sys.stderr)
     return EXIT_ERROR
+
+
+def _resume_hint(args) -> str:
+    out = getattr(args, "out", None)
+    if getattr(args, "command", None) == "simulate" and out is not None \
+            and (Path(out) / "checkpoints").is_dir():
+        return f"; continue with the same command and --resume (checkpoints in {out}/checkpoints)"
+    return ""
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ import numpy as np
 from .errors import InputError
 from .parameters import INTERNAL_UNITS
 from .protocol import LoadHistory, check_samples, from_program, from_samples
-from .tomlio import check_keys, choice, closest, dumps, expect_table, read_toml
+from .tomlio import check_keys, choice, closest, dumps, expect_table, read_text, read_toml
 from .units import format_quantity, parse_header, to_internal, unit_factor
 
 GEOMETRIES = ("axisymmetric", "plane-strain")
@@ -205,16 +205,22 @@ def _cell(text: str, column: str, *, file, line) -> float:
     return v
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
 def read_run_csv(path, force_dimension: str = "force") -> Measured:
     """Read a ``time [s],displacement [mm],force [N]`` CSV (any convertible units; extra columns
     are ignored) into a Measured curve in internal units. Blank lines are allowed only at the end."""
     path = Path(path)
     file = str(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError("data file not found", file=file,
-                         fix="data paths are relative to the experiment file's folder") from None
+    text = read_text(path, missing="data file not found",
+                     missing_fix="data paths are relative to the experiment file's folder",
+                     example="a CSV file")
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
     if not header or not any(c.strip() for c in header):
@@ -223,6 +229,9 @@ def read_run_csv(path, force_dimension: str = "force") -> Measured:
     if len(header) == 1 and (";" in header[0] or "\t" in header[0]):
         raise InputError("columns are not separated by commas", file=file, where="line 1",
                          fix="save the file as comma-separated values")
+    if all(_is_number(c) for c in header if c.strip()):
+        raise InputError("the first line is data, not a header", file=file, where="line 1",
+                         fix="add the header line time [s],displacement [mm],force [N]")
     cols = {}
     for j, cell in enumerate(header):
         name, unit = parse_header(cell)

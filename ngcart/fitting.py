@@ -338,6 +338,11 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     params = catalog(effects, effect_options)
     values = {n: values.get(n, p.default) for n, p in params.items()}
     free = tuple(free or spec_free or default_free(params))
+    twice = sorted({n for n in free if free.count(n) > 1})
+    if twice:
+        raise InputError(f"parameter {', '.join(map(repr, twice))} is named more than once",
+                         where="--free" if free != spec_free else "[fit] free",
+                         fix="name each free parameter once, e.g. --free E,k0")
     for n in free:
         if n not in params:
             raise InputError(f"unknown free parameter {n!r}", where="[fit] free",

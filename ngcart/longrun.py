@@ -78,6 +78,21 @@ class Progress:
             self.bar.close()
 
 
+def _load(path: Path) -> dict:
+    """A checkpoint or finished-run record; a damaged one (truncated, overwritten, not ngcart's)
+    raises InputError naming it."""
+    try:
+        blob = pickle.loads(path.read_bytes())
+        if not isinstance(blob, dict):
+            raise TypeError(f"a {type(blob).__name__}, not a record")
+        return blob
+    except Exception as e:          # unpickling raises almost anything on damaged bytes
+        raise InputError(f"the file is damaged and cannot be read ({type(e).__name__})",
+                         file=str(path), where="--resume",
+                         fix="delete it (that run restarts from its beginning; other finished "
+                             "runs are kept) or run without --resume") from None
+
+
 def run_long(problem, run, control: str, *, out=None, rtol: float = 1e-3,
              newton_tol: float = 1e-9, resume: bool = False, dt0: float | None = None,
              checkpoint_steps: int | None = None, recorder=None, progress: bool = True,
@@ -105,13 +120,13 @@ def run_long(problem, run, control: str, *, out=None, rtol: float = 1e-3,
     state = None
     done = finished_path(out, run) if out is not None else None
     if resume and done is not None and done.is_file():
-        blob = pickle.loads(done.read_bytes())
+        blob = _load(done)
         if blob.get("fingerprint") == fp:
             if recorder is not None and blob.get("recorder") is not None:
                 recorder.restore(blob["recorder"])
             return blob["trajectory"]
     if resume and ckpt is not None and ckpt.is_file():
-        blob = pickle.loads(ckpt.read_bytes())
+        blob = _load(ckpt)
         if blob.get("fingerprint") != fp:
             raise InputError(f"the checkpoint {ckpt.name} belongs to a different set-up (run, "
                              "load, indenter path, model, mesh or tolerances)", where="--resume",

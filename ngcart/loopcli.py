@@ -8,7 +8,7 @@ import argparse
 from pathlib import Path
 
 
-from .cli import _positive_int, _rtol  # noqa: E402  (shared argparse types)
+from .cli import _out_dir, _positive_int, _rtol  # noqa: E402  (shared argparse types)
 
 _layers = _positive_int("a number of layers")
 
@@ -27,7 +27,7 @@ def _loop_args(p):
     from .cli import resolution_args
     p.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml")
     p.add_argument("--model", required=True, type=Path, metavar="MODEL.toml")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR")
+    p.add_argument("--out", required=True, type=_out_dir, metavar="DIR")
     p.add_argument("--free", default=None, metavar="NAMES",
                    help="comma-separated parameters to fit (default: the model file's [fit] free, "
                         "else every non-fixed parameter)")
@@ -48,14 +48,10 @@ def _inputs(args):
     from .effects import catalog
     from .experiment import load_experiment
     from .modelfile import load_model
-    from .units import to_internal
     experiment = load_experiment(args.experiment)
     spec = load_model(args.model, catalog)
     free = tuple(n.strip() for n in args.free.split(",") if n.strip()) if args.free else None
-    noise = None
-    if args.noise is not None:
-        dim = experiment.specimen.force_dimension if experiment.test.control == "displacement" else "length"
-        noise = to_internal(args.noise, dim, where="--noise")
+    noise = None if args.noise is None else _noise(args.noise, experiment)
     bank = _bank(args, experiment, spec)
     return experiment, spec, free, noise, bank
 
@@ -81,6 +77,20 @@ def _bank(args, experiment, spec):
         log(f"integrands: {integrands} ({res.jit_reason})")
     bank.resolution = dataclasses.replace(res, integrands=integrands).summary()
     return bank
+
+
+def _noise(text: str, experiment) -> float:
+    """--noise in internal units of the observable (force under displacement control, else
+    displacement); it must be > 0: a fit weighs residuals by 1/sigma."""
+    from .errors import InputError
+    from .units import to_internal
+    dim = experiment.specimen.force_dimension if experiment.test.control == "displacement" else "length"
+    v = to_internal(text, dim, where="--noise")
+    if not v > 0:
+        unit = "N" if dim != "length" else "mm"
+        raise InputError(f"noise sigma {text!r} is not positive", where="--noise",
+                         fix=f'give the standard deviation of the measurement noise, e.g. "0.005 {unit}"')
+    return v
 
 
 def _log(args):
@@ -152,7 +162,8 @@ def _add_improve(sub):
                                    "discrepancy or ambiguous; writes improve.json, final_model.toml, "
                                    "figures and one folder per stage to DIR.")
     _loop_args(p)
-    p.add_argument("--max-stages", type=int, default=4, metavar="N", help="most moves to take (4)")
+    p.add_argument("--max-stages", type=_positive_int("a number of stages", 0), default=4, metavar="N",
+                   help="most moves to take (4)")
     p.add_argument("--no-held-out", action="store_true",
                    help="skip the gate's leave-one-run-out check (faster; with two or more runs the "
                         "check guards against moves that absorb misfit)")
@@ -180,10 +191,10 @@ def _add_synth(sub):
                                    "noise and write experiment.toml plus one CSV per run to DIR.")
     p.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml")
     p.add_argument("--model", required=True, type=Path, metavar="TRUTH.toml")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR")
+    p.add_argument("--out", required=True, type=_out_dir, metavar="DIR")
     p.add_argument("--noise", required=True, metavar="SIGMA", help='noise sigma, e.g. "0.005 N"')
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--per-segment", type=int, default=40, metavar="N",
+    p.add_argument("--seed", type=_positive_int("a random seed", 0), default=0)
+    p.add_argument("--per-segment", type=_positive_int("a number of samples", 2), default=40, metavar="N",
                    help="samples per ramp and per hold (default 40)")
     _mesh_args(p, rtol=1e-5)
     p.set_defaults(func=cmd_synth)
@@ -194,11 +205,9 @@ def cmd_synth(args) -> int:
     from .experiment import load_experiment
     from .modelfile import load_model, write_model
     from .synth import synthesize, write_synthetic
-    from .units import to_internal
     experiment = load_experiment(args.experiment)
     spec = load_model(args.model, catalog)
-    dim = experiment.specimen.force_dimension if experiment.test.control == "displacement" else "length"
-    noise = to_internal(args.noise, dim, where="--noise")
+    noise = _noise(args.noise, experiment)
     syn = synthesize(experiment, spec, noise=noise, seed=args.seed, options=_options(args),
                      per_segment=args.per_segment, rtol=args.rtol)
     path = write_synthetic(syn, args.out)
@@ -215,7 +224,7 @@ def _add_demo(sub):
                        description="Write a built-in example (synthetic confined-compression data "
                                    "with a hidden effect, a base model) to DIR/example and run "
                                    "'improve' on it into DIR/results, printing the error per stage.")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR")
+    p.add_argument("--out", required=True, type=_out_dir, metavar="DIR")
     p.add_argument("--quick", action="store_true", help="coarse mesh and two runs (about a minute)")
     p.set_defaults(func=cmd_demo)
 

@@ -14,16 +14,40 @@ except ModuleNotFoundError:  # Python 3.10
 from .errors import InputError
 
 
+def read_text(path, *, missing: str = "file not found",
+              missing_fix: str = "check the path (relative paths are relative to the current folder)",
+              example: str = "a TOML file") -> str:
+    """The UTF-8 text of ``path``; a missing file, a folder, an unreadable, binary or non-UTF-8
+    file raises InputError naming it (never the codec's text)."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(missing, file=str(path), fix=missing_fix) from None
+    except IsADirectoryError:
+        raise InputError("is a folder, not a file", file=str(path),
+                         fix=f"give the path of {example} in it") from None
+    except PermissionError:
+        raise InputError("no permission to read the file", file=str(path),
+                         fix="check the file's permissions") from None
+    except OSError as e:
+        raise InputError(f"cannot read the file ({e.strerror or e})", file=str(path),
+                         fix="check the path") from None
+    if b"\0" in raw[:4096]:
+        raise InputError("is a binary file, not text", file=str(path),
+                         fix=f"give {example} (plain text)")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[:e.start].count(b"\n") + 1
+        raise InputError(f"line {line}: not UTF-8 text (byte 0x{raw[e.start]:02x})", file=str(path),
+                         fix="save the file as UTF-8 text") from None
+
+
 def read_toml(path) -> dict:
     """Parse the TOML file ``path``; a missing file or a syntax error raises InputError."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError("file not found", file=str(path),
-                         fix="check the path (relative paths are relative to the current folder)") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read the file ({e})", file=str(path)) from None
+    text = read_text(path)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

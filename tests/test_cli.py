@@ -139,14 +139,14 @@ def test_solver_error_is_reported_without_traceback(files, monkeypatch, capsys):
 @pytest.mark.parametrize("args, text", [
     (["--maxh", "-1"], "not a positive length"),
     (["--maxh", "2 s"], "is a time, not a length"),
-    (["--order", "0"], "polynomial order >= 1"),
+    (["--order", "0"], "polynomial order in 1..6"),
     ([], "--model"),
 ])
 def test_bad_options_exit_2(files, capsys, args, text):
     argv = ["simulate", files / "exp.toml", "--out", files / "r"] + (["--model", files / "model.toml"] if args else [])
-    with pytest.raises(SystemExit) as e:
-        main([str(a) for a in argv + args])
-    assert e.value.code == 2 and text in capsys.readouterr().err
+    assert main([str(a) for a in argv + args]) == 2
+    err = capsys.readouterr().err
+    assert text in err and err.startswith("ngcart: error: ") and err.count("\n") == 1 and ". Fix: " in err
 
 
 def test_subprocess_missing_file_no_traceback(tmp_path):

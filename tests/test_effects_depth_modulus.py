@@ -121,8 +121,9 @@ def test_fit_profile_recovers_eq4_and_plots(tmp_path):
 
 def test_profile_csv_percent_sign_and_errors(tmp_path):
     x = np.linspace(0, 1, 10)
-    d, e = read_profile_csv(write_csv(tmp_path / "p.csv", x, -100 * profile(x),
-                                      "depth [-],strain [%]"))
+    with pytest.warns(UserWarning, match="every strain is negative; read as tension-positive"):
+        d, e = read_profile_csv(write_csv(tmp_path / "p.csv", x, -100 * profile(x),
+                                          "depth [-],strain [%]"))
     assert e == pytest.approx(profile(x))                 # % converted, tension-positive flipped
     with pytest.raises(InputError, match="normalised depth"):
         read_profile_csv(write_csv(tmp_path / "b.csv", 1.5 * x, profile(x)))

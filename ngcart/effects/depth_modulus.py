@@ -208,12 +208,14 @@ class ProfileFit:
 def read_profile_csv(path) -> tuple[np.ndarray, np.ndarray]:
     """(depth, compressive strain) from a CSV with header ``depth [-],strain [-]`` (or strain [%])."""
     import csv
+    import io
 
     from ..units import parse_header, unit_factor
     path = Path(path)
     file = str(path)
-    with open(path, newline="") as fh:
-        rows = [r for r in csv.reader(fh) if r and any(cell.strip() for cell in r)]
+    from ..tomlio import read_text
+    text = read_text(path, example="a CSV file 'depth [-],strain [-]'")
+    rows = [r for r in csv.reader(io.StringIO(text)) if r and any(cell.strip() for cell in r)]
     if not rows:
         raise InputError("the file is empty", file=file, fix="write a header 'depth [-],strain [-]' "
                          "and one row per measured point")
@@ -248,6 +250,9 @@ def read_profile_csv(path) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"depth runs from {x.min():g} to {x.max():g}", file=file, where="column depth",
                          fix="give the normalised depth (0 at the surface, 1 at the bone): depth/thickness")
     if np.all(e <= 0):            # tensile-positive convention: use compressive magnitudes
+        import warnings
+        warnings.warn(f"{file}: column strain: every strain is negative; read as tension-positive "
+                      "and fitted to their magnitudes (compressive strain is positive)", stacklevel=2)
         e = -e
     if np.any(e <= 0):
         raise InputError("the strains change sign", file=file, where="column strain",

@@ -286,6 +286,12 @@ def cmd_simulate(args) -> int:
             mu_eq=MU_EQ if args.mu_eq is None else args.mu_eq,
             phi=PHI if args.phi is None else args.phi, profile_times=args.profile_times,
             vtu_every=args.vtu_every)
+        t_end = max(r.history.t_end for r in experiment.runs)
+        late = [t for t in args.profile_times if t > t_end]
+        if late:
+            import warnings
+            warnings.warn(f"--profile-times: {', '.join(f'{t:g}' for t in late)} s after the end of "
+                          f"every run (t = {t_end:g} s) are not written", stacklevel=2)
     elif args.vtu_every is not None or args.profile_times or args.mu_eq is not None \
             or args.phi is not None:
         raise InputError("--vtu-every, --profile-times, --mu-eq and --phi are indentation outputs",
@@ -324,9 +330,26 @@ def cmd_simulate(args) -> int:
     if indentation:
         from .outputs import write_indentation_files
         written += write_indentation_files(out, indentation)
+    removed = _remove_stale(out, written)
     if not args.quiet:
-        print(f"ngcart: wrote {', '.join(written)} to {out}")
+        print(f"ngcart: wrote {', '.join(written)} to {out}"
+              + (f" (removed {', '.join(removed)} of an earlier run)" if removed else ""))
     return 0
+
+
+#: every file ``ngcart simulate`` may write into --out (a later run removes those it does not
+#: rewrite, so no stale file of another run stays beside the new results)
+SIMULATE_FILES = ("prediction.csv", "summary.json", "force.png", "displacement.png",
+                  "indentation.csv", "profiles.csv", "contact.png")
+
+
+def _remove_stale(out: Path, written) -> list:
+    removed = []
+    for name in SIMULATE_FILES:
+        if name not in written and (out / name).is_file():
+            (out / name).unlink()
+            removed.append(name)
+    return removed
 
 
 # ----------------------------------------------------------------------------- effects

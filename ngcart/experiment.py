@@ -157,8 +157,30 @@ def _specimen(table, kind, *, file) -> Specimen:
                              fix=f'add {key} = "{format_quantity(5.0, dim)}"')
         if key in table:
             extra[key] = _positive(table[key], dim, file=file, where=f"{where} {key}")
-    return Specimen(geometry, _positive(table["thickness"], "length", file=file, where=f"{where} thickness"),
-                    _positive(table["width"], "length", file=file, where=f"{where} width"), extra)
+    specimen = Specimen(geometry, _positive(table["thickness"], "length", file=file, where=f"{where} thickness"),
+                        _positive(table["width"], "length", file=file, where=f"{where} width"), extra)
+    for key in ("thickness", "width", *extra):
+        _plausible_size(getattr(specimen, key, None) if key in ("thickness", "width") else extra[key],
+                        key, file=file, where=f"{where} {key}")
+    return specimen
+
+
+#: sizes (mm) outside PLAUSIBLE_MM are warned about, outside POSSIBLE_MM refused: a cartilage
+#: specimen is 0.1-10 mm thick and a few mm wide; 1e-9 mm or 1.5 m is a unit mistake
+PLAUSIBLE_MM = (0.05, 100.0)
+POSSIBLE_MM = (1e-3, 1e4)
+
+
+def _plausible_size(v: float, key: str, *, file, where) -> None:
+    import warnings
+    if not POSSIBLE_MM[0] <= v <= POSSIBLE_MM[1]:
+        raise InputError(f"{key} {v:.6g} mm is not a possible specimen size", file=file, where=where,
+                         fix=f"check the unit (sizes between {POSSIBLE_MM[0]:g} and "
+                             f"{POSSIBLE_MM[1]:g} mm are accepted), e.g. \"1.5 mm\"")
+    if not PLAUSIBLE_MM[0] <= v <= PLAUSIBLE_MM[1]:
+        warnings.warn(f"{file}: {where}: {key} {v:.6g} mm is implausible for a cartilage specimen "
+                      f"(expected {PLAUSIBLE_MM[0]:g}-{PLAUSIBLE_MM[1]:g} mm); check the unit",
+                      stacklevel=3)
 
 
 def _test(table, *, file) -> Test:
@@ -275,6 +297,9 @@ def _check_drive(history: LoadHistory, quantity: str, specimen: Specimen, *, fil
     """Reject a drive that is mostly tensile (sign convention) or compresses beyond the thickness."""
     name = "displacement" if quantity == "displacement" else "force"
     i = int(np.argmax(np.abs(history.values)))
+    if history.values[i] == 0:
+        raise InputError(f"the {name} is zero throughout: nothing loads the specimen", file=file,
+                         where=where, fix=f"give a nonzero {name} (compression positive)")
     if history.values[i] < 0:
         raise InputError(f"the {name} peaks at {history.values[i]:.10g} (negative = tension)", file=file,
                          where=where, fix=f"ngcart counts compression as positive: flip the sign of the {name}")
@@ -282,6 +307,62 @@ def _check_drive(history: LoadHistory, quantity: str, specimen: Specimen, *, fil
         raise InputError(f"the displacement reaches {history.peak:.10g} mm, not less than the thickness "
                          f"{specimen.thickness:.10g} mm", file=file, where=where,
                          fix="check the displacement units or the specimen thickness")
+    if name == "force":
+        _check_stress(history.peak, specimen, file=file, where=where)
+
+
+#: a nominal stress (force over the loaded area) above MAX_STRESS_MPA is refused, above
+#: PLAUSIBLE_STRESS_MPA warned about: cartilage is loaded to a few MPa, bone fails near 200 MPa
+PLAUSIBLE_STRESS_MPA = 50.0
+MAX_STRESS_MPA = 1e4
+
+
+def _nominal_stress(force: float, specimen: Specimen) -> float:
+    """|force| over the specimen's area (axisymmetric: pi D^2/4; plane strain: the width per mm)."""
+    import math
+    area = math.pi * specimen.width ** 2 / 4 if specimen.geometry == "axisymmetric" else specimen.width
+    return abs(force) / area
+
+
+def _check_stress(force: float, specimen: Specimen, *, file, where) -> None:
+    import warnings
+    unit = specimen.force_unit
+    sigma = _nominal_stress(force, specimen)
+    if sigma > MAX_STRESS_MPA:
+        raise InputError(f"a force of {force:.6g} {unit} is a nominal stress of {sigma:.3g} MPa on this "
+                         "specimen, not a possible load", file=file, where=where,
+                         fix="check the force unit (N, not mN or kN) and the specimen size")
+    if sigma > PLAUSIBLE_STRESS_MPA:
+        warnings.warn(f"{file}: {where}: a force of {force:.6g} {unit} is a nominal stress of "
+                      f"{sigma:.3g} MPa, implausible for cartilage (a few MPa); check the force unit",
+                      stacklevel=3)
+
+
+def _check_force_sign(data: "Measured", specimen: Specimen, *, file, where) -> None:
+    """Under displacement control a compressed specimen pushes back: the force's largest value
+    must be positive (compression positive) -- a tension-positive column is refused."""
+    i = int(np.argmax(np.abs(data.force)))
+    if data.force[i] < 0 and np.max(data.displacement) > 0:
+        raise InputError(f"the force peaks at {data.force[i]:.6g} {specimen.force_unit} (negative) "
+                         "while the specimen is compressed", file=file, where=where,
+                         fix="ngcart counts compressive force as positive: flip the sign of the force column")
+    _check_stress(float(data.force[i]), specimen, file=file, where=where)
+
+
+def _check_slide(slide, history, *, file, where) -> None:
+    """A slide must start before the run ends (a path entirely after the end is ignored)."""
+    import warnings
+    moves = np.nonzero(np.diff(slide.positions))[0]
+    if moves.size == 0:
+        return
+    start, end = float(slide.times[moves[0]]), float(slide.times[moves[-1] + 1])
+    if start >= history.t_end:
+        raise InputError(f"the slide starts at t = {start:.6g} s, when the run has ended "
+                         f"(t = {history.t_end:.6g} s)", file=file, where=where,
+                         fix="start the slide earlier or make the program longer")
+    if end > history.t_end * (1 + 1e-9):
+        warnings.warn(f"{file}: {where}: the slide runs to t = {end:.6g} s but the run ends at "
+                      f"{history.t_end:.6g} s; it is cut there", stacklevel=3)
 
 
 def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
@@ -308,16 +389,23 @@ def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
     if "program" in table:
         program = from_program(table["program"], quantity, file=file, where=f"{label} program")
         _check_drive(program, quantity, specimen, file=file, where=f"{label} program")
+        if slide is not None:
+            _check_slide(slide, program, file=file, where=f"{label} slide")
         if "data" not in table:
             return Run(name, program, slide=slide)
     if not isinstance(table["data"], str):
         raise InputError(f"data = {table['data']!r} is not a file name", file=file, where=f"{label} data",
                          fix='write data = "ramp_2s.csv"')
     csv_path = path.parent / table["data"]
+    if csv_path.is_dir():
+        raise InputError(f"data {table['data']!r} is a folder, not a file", file=file,
+                         where=f"{label} data", fix="give the CSV file of the run")
     if not csv_path.is_file():
         raise InputError(f"data file {table['data']!r} not found (looked for {csv_path.resolve()})", file=file,
                          where=f"{label} data", fix="data paths are relative to the experiment file's folder")
     data = read_run_csv(csv_path, specimen.force_dimension)
+    if test.control == "displacement":
+        _check_force_sign(data, specimen, file=str(csv_path), where="force column")
     drive = data.displacement if test.control == "displacement" else data.force
     tol = None
     if test.control == "force" and noise is not None:  # do not chase force noise with vertices
@@ -328,6 +416,8 @@ def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
         return Run(name, program, data, csv_path, from_program=True, slide=slide)
     history = from_samples(data.time, drive, tolerance=tol, file=str(csv_path), name=test.control)
     _check_drive(history, quantity, specimen, file=str(csv_path), where=f"{test.control} column")
+    if slide is not None:
+        _check_slide(slide, history, file=file, where=f"{label} slide")
     return Run(name, history, data, csv_path, slide=slide)
 
 

@@ -105,6 +105,11 @@ def _options(model, effects, *, file) -> dict:
     return options
 
 
+#: parameters a model file should give: the specimen's modulus and permeability (the built-in
+#: defaults are the paper's Table 1 values, rarely the user's specimen)
+BASE_REQUIRED = ("E", "k0")
+
+
 def load_model(path, catalog: Catalog | None = None) -> ModelSpec:
     """Read a model TOML file; missing [model] keys default to small kinematics and no effects,
     missing parameters take Param.default; each value is unit-converted and range-checked.
@@ -113,6 +118,10 @@ def load_model(path, catalog: Catalog | None = None) -> ModelSpec:
     file = str(path)
     catalog = catalog or registry_catalog
     doc = read_toml(path)
+    if not doc:
+        raise InputError("the model file is empty", file=file,
+                         fix='give at least [parameters] with E and k0, e.g. E = "0.44 MPa" and '
+                             'k0 = "0.003 mm^4/(N s)" (see ngcart/examples/paper/model_E.toml)')
     check_keys(doc, ("model", "parameters", "fit"), file=file, where="top level")
     model = expect_table(doc.get("model", {}), file=file, where="[model]")
     effects = _names(model.get("effects", []), "effects", file=file, where="[model] effects")
@@ -131,6 +140,12 @@ def load_model(path, catalog: Catalog | None = None) -> ModelSpec:
         if name not in params:
             raise InputError(f"unknown parameter {name!r}", file=file, where="[parameters]",
                              fix=unknown_name_fix(name, params))
+    missing = [n for n in BASE_REQUIRED if n in params and n not in given]
+    if missing:
+        import warnings
+        warnings.warn(f"{file}: [parameters]: {', '.join(missing)} not given; using the built-in "
+                      + ", ".join(f"{n} = {format_quantity(params[n].default, params[n].dimension)}"
+                                  for n in missing) + " (give them to silence this)", stacklevel=2)
     values = {}
     for name, p in params.items():
         if name in given:

@@ -229,9 +229,10 @@ def choose(experiment, spec=None, *, accuracy: str | None = None, maxh=None, ord
         elif not stiff and r.models == _E:
             note = "verified on condition E, a stiffer model than this one"
     use_jit, why = choose_jit(kind, jit)
+    if layers is None and maxh is None:     # an explicit --maxh sets a column's layers (h/maxh)
+        layers = r.layers
     return Chosen(r, r.maxh if maxh is None else maxh, r.order if order is None else order,
-                  r.rtol if rtol is None else rtol, r.layers if layers is None else layers,
-                  overridden, note, use_jit, why)
+                  r.rtol if rtol is None else rtol, layers, overridden, note, use_jit, why)
 
 
 def table_rows() -> list[dict]:

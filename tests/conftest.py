@@ -4,6 +4,10 @@ import os
 # one BLAS thread: on this 2-core machine a second OpenBLAS thread only waits for the other core
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import sys  # noqa: E402
+import types  # noqa: E402
+
+import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 
@@ -19,3 +23,27 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture
+def fake_solver(monkeypatch):
+    """ngcart.simulate replaced by a recorder returning f = 20 u exp(-t/100) per run (no FE):
+    the command line's own work (parsing, validation, files) without the solver."""
+    from ngcart.results import RunResult
+    calls = []
+
+    def simulate_experiment(experiment, model_spec, *, maxh=None, order=2, rtol=1e-3, progress=True, **kw):
+        calls.append(dict(experiment=experiment, spec=model_spec, maxh=maxh, order=order, progress=progress))
+        out = []
+        for run in experiment.runs:
+            t = np.linspace(0, run.history.t_end, 50)
+            u = run.history(t)
+            f = 20 * u * np.exp(-t / 100)
+            out.append(RunResult(run.name, t, u, f, {"steps": 50, "newton_iterations": np.int64(120)}))
+        return out
+
+    from ngcart.simulate import IndentationOutputs
+    monkeypatch.setitem(sys.modules, "ngcart.simulate",
+                        types.SimpleNamespace(simulate_experiment=simulate_experiment,
+                                              IndentationOutputs=IndentationOutputs))
+    return calls

@@ -51,25 +51,6 @@ def files(tmp_path):
     return tmp_path
 
 
-@pytest.fixture
-def fake_solver(monkeypatch):
-    calls = []
-
-    def simulate_experiment(experiment, model_spec, *, maxh=None, order=2, rtol=1e-3, progress=True, **kw):
-        calls.append(dict(experiment=experiment, spec=model_spec, maxh=maxh, order=order, progress=progress))
-        out = []
-        for run in experiment.runs:
-            t = np.linspace(0, run.history.t_end, 50)
-            u = run.history(t)
-            f = 20 * u * np.exp(-t / 100)
-            out.append(RunResult(run.name, t, u, f, {"steps": 50, "newton_iterations": np.int64(120)}))
-        return out
-
-    monkeypatch.setitem(sys.modules, "ngcart.simulate",
-                        types.SimpleNamespace(simulate_experiment=simulate_experiment))
-    return calls
-
-
 def run_main(capsys, *argv):
     code = main([str(a) for a in argv])
     out, err = capsys.readouterr()
@@ -93,7 +74,8 @@ def test_simulate_writes_csv_json_png(files, fake_solver, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert set(s) == {"ngcart_version", "experiment", "model", "mesh", "resolution", "runs"}
     res = s["resolution"]      # the table's confined 1 % row, --maxh and --order overridden
-    assert (res["accuracy"], res["kind"], res["rtol"], res["layers"]) == ("1%", "confined-compression", 1e-3, 12)
+    assert (res["accuracy"], res["kind"], res["rtol"]) == ("1%", "confined-compression", 1e-3)
+    assert res["layers"] is None            # --maxh sets the column's layers (h / maxh)
     assert res["overridden"] == ["--maxh", "--order"] and res["source"] == "studies/verification.py"
     assert res["jit"] is False and "resolution: 1 % of the force" in res["statement"]
     assert s["ngcart_version"] not in ("", "unknown")

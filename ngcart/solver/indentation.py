@@ -994,6 +994,9 @@ def build_indentation(specimen, test, model, *, maxh=None, order=2, runs=(), jit
                          f"~{a:.2g} mm runs off the {L:g} mm strip", where="[[runs]] slide",
                          fix="use a longer strip (the paper's sliding model is 25 mm long) or a "
                              "shorter stroke")
+    from ..setups import check_size, triangle_dofs
+    fine = (zone[1] - zone[0]) * min(h, h / 3)
+    check_size(triangle_dofs(fine / hf ** 2 + (L * h - fine) / hc ** 2, order))
     mesh = geometries.indentation_strip(L, h, maxh=hc, fine_maxh=hf, fine_zone=zone,
                                         fine_depth=min(h, h / 3), quads=quads)
     if hasattr(test, "option"):                 # [test] seepage, drainage, contact, penalty_factor

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, NgcartError
+from .errors import InputError, NgcartError, SolverError
 
 EXIT_ERROR = 2
 
@@ -222,9 +222,9 @@ def _add_simulate(sub) -> None:
     resolution_args(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--resume", action="store_true",
-                   help="continue an interrupted run from DIR/checkpoints (finished runs are "
-                        "kept, the run in progress continues from its last checkpoint; the "
-                        "result equals an uninterrupted run)")
+                   help="continue an interrupted run from DIR/checkpoints (written every 50 "
+                        "steps; finished runs are kept, the run in progress continues from its "
+                        "last checkpoint; the result equals an uninterrupted run)")
     g = p.add_argument_group("indentation outputs")
     g.add_argument("--vtu-every", type=_time, default=None, metavar="S",
                    help="write a ParaView time series (DIR/vtu/<run>.pvd: u, p, Darcy flux, "
@@ -296,8 +296,7 @@ def cmd_simulate(args) -> int:
             or args.phi is not None:
         raise InputError("--vtu-every, --profile-times, --mu-eq and --phi are indentation outputs",
                          where="ngcart simulate", fix=f"remove them for a {experiment.test.kind} test")
-    if args.resume or kw:
-        kw.update(out=out, resume=args.resume)
+    kw.update(out=out, resume=args.resume)     # checkpoints always: any run can be resumed
     res = resolution_of(args, experiment, spec)
     integrands = []
     say = (lambda m: None) if args.quiet else (lambda m: print(f"ngcart: {m}", flush=True))
@@ -467,7 +466,8 @@ def main(argv=None) -> int:
             args = parser().parse_args(argv)
             return args.func(args)
         except NgcartError as e:
-            print(f"ngcart: error: {' '.join(str(e).split())}", file=sys.stderr)
+            text = e.line() if isinstance(e, SolverError) else str(e)
+            print(f"ngcart: error: {' '.join(text.split())}", file=sys.stderr)
         except KeyboardInterrupt:
             print(f"ngcart: interrupted{_resume_hint(args)}", file=sys.stderr)
             return 130

@@ -25,9 +25,18 @@ class InputError(NgcartError):
 class SolverError(NgcartError):
     """The nonlinear solver failed (no convergence even after step cut-back)."""
 
-    def __init__(self, message: str, *, time: float | None = None, dt: float | None = None):
-        self.time, self.dt = time, dt
+    #: the fix printed when the raiser gives none
+    FIX = ("check the load and the parameters (a smaller load or a stiffer model), or smaller "
+           "time steps (--accuracy 0.1% or --rtol)")
+
+    def __init__(self, message: str, *, time: float | None = None, dt: float | None = None,
+                 fix: str | None = None):
+        self.time, self.dt, self.fix = time, dt, fix or self.FIX
         super().__init__(message)
+
+    def line(self) -> str:
+        """The one-line message with its fix (the CLI's error line)."""
+        return f"{str(self).rstrip('.')}. Fix: {self.fix.rstrip('.')}."
 
 
 class UnphysicalStateWarning(UserWarning):

@@ -398,7 +398,7 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
             cache["unphysical"] = unphysical[0] if unphysical else None
         except (SolverError, InputError) as e:
             counts["failures"] += 1
-            cache["theta"] = None
+            cache["theta"], cache["error"] = None, " ".join(str(e).split())
             note(f"solver failed at {_fmt(space.values(theta))}: {e} -> stepping back "
                  "(non-finite residual, the optimiser shrinks its step)")
             return np.full(n, np.nan)
@@ -462,7 +462,9 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
             theta0, r0 = th, r1
     if not np.all(np.isfinite(r0)):
         raise SolverError("the solver fails at the starting parameters "
-                          f"({_fmt(space.values(theta0))}); give start values closer to the data")
+                          f"({_fmt(space.values(theta0))}): {cache.get('error', 'non-finite residuals')}",
+                          fix="give start values closer to the data in the model file, a smaller "
+                              "load, or an effect that keeps the state valid (see the message)")
     residuals(theta0)                      # the cache and the grids belong to the chosen start
     note(f"start: {_fmt(space.values(theta0))}, rms/noise = {math.sqrt(np.mean(r0 ** 2)):.3f}")
     if optimize:

@@ -105,9 +105,10 @@ def simulate_experiment(experiment, model_spec, *, maxh=None, order: int = 2, rt
             raise InputError("resume needs the output folder of the interrupted run",
                              where="--resume", fix="pass the same --out as before")
         if not ckpt_dir.is_dir() or not any(ckpt_dir.iterdir()):
-            raise InputError(f"nothing to resume in {ckpt_dir}", where="--resume",
-                             fix="run without --resume first (checkpoints are written every 50 "
-                                 "steps; finished runs are kept)")
+            import warnings
+            warnings.warn(f"--resume: nothing to resume in {ckpt_dir} (interrupted before the "
+                          "first checkpoint, or a new folder); starting afresh", stacklevel=2)
+            resume = False
     problem = build_problem(experiment.specimen, experiment.test, model,
                             MeshOptions(maxh=maxh, order=order, layers=layers), jit=jit,
                             runs=experiment.runs)

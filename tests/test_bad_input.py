@@ -113,7 +113,6 @@ CASES = [
     ("mu-eq-negative", IND + ["--mu-eq", "-0.1"], {}, "--mu-eq"),
     ("phi-2", IND + ["--phi", "2"], {}, "--phi"),
     ("indentation-option-confined", SIM + ["--phi", "0.5"], {}, "ngcart simulate"),
-    ("resume-fresh", SIM + ["--resume"], {}, "--resume"),
     # --- experiment file ------------------------------------------------------------------
     ("exp-missing", ["simulate", "{d}/none.toml", "--model", "{d}/model.toml", "--out", "{d}/o"],
      {}, "none.toml"),
@@ -230,7 +229,7 @@ CASES = [
 
 
 #: cases whose error comes from ngcart.simulate itself (before any mesh is built)
-REAL_SOLVER = ("maxh-too-fine", "resume-fresh")
+REAL_SOLVER = ("maxh-too-fine",)
 
 
 def _apply(d, edits):

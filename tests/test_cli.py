@@ -115,7 +115,8 @@ def test_solver_error_is_reported_without_traceback(files, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "ngcart.simulate", types.SimpleNamespace(simulate_experiment=failing))
     code, _, err = run_main(capsys, "simulate", files / "exp.toml", "--model", files / "model.toml",
                             "--out", files / "res")
-    assert code == 2 and err == "ngcart: error: Newton did not converge at t = 3.2 s even with dt = 1e-6 s\n"
+    assert code == 2 and err == ("ngcart: error: Newton did not converge at t = 3.2 s even with dt = 1e-6 s. "
+                                 f"Fix: {SolverError.FIX}.\n")
 
 
 @pytest.mark.parametrize("args, text", [

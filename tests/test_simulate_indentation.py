@@ -148,10 +148,10 @@ def test_interrupted_run_resumes_to_the_same_result(files, monkeypatch, capsys):
         assert a[0] == b[0] and len(a[1]) == len(b[1])
         np.testing.assert_allclose(np.array([r[1:] for r in b[1]], float),
                                    np.array([r[1:] for r in a[1]], float), rtol=1e-9, atol=1e-13)
-    # a finished experiment resumes to its stored result; a folder without checkpoints is an error
+    # a finished experiment resumes to its stored result; a folder without checkpoints starts afresh
     assert simulate(files, files / "cut", "--resume") == 0
-    assert simulate(files, files / "none", "--resume") == 2
-    assert "nothing to resume" in capsys.readouterr().err
+    assert simulate(files, files / "none", "--resume") == 0
+    assert "ngcart: warning: --resume: nothing to resume in" in capsys.readouterr().err
 
 
 def test_indentation_options_are_refused_for_other_tests(files, capsys):

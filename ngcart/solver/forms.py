@@ -46,6 +46,8 @@ class FormContext:
     c2: Parameter = field(default_factory=lambda: Parameter(0.0))
     accept_callbacks: list = field(default_factory=list)
     reset_callbacks: list = field(default_factory=list)
+    #: the internal-variable fields of :meth:`history_field` (checkpoints store them)
+    fields: list = field(default_factory=list)
     #: the device's displacement GridFunction (the accepted u_n inside on_accept callbacks), or None
     state: object = None
 
@@ -64,6 +66,7 @@ class FormContext:
         """A discontinuous field (L2, order 2k) for an internal variable; zeroed on reset."""
         gf = GridFunction(L2(self.mesh, order=2 * self.order, dim=components))
         self.reset_callbacks.append(lambda: gf.vec.FV().NumPy().fill(0.0))
+        self.fields.append(gf)
         return gf
 
     def on_accept(self, fn):
@@ -89,7 +92,6 @@ class IntegrandCompiler:
 
     def __init__(self, jit: bool = False):
         self.jit = bool(jit)
-        self.requested = self.jit
         self._done: dict = {}           # id(cf) -> (cf, compiled); cf kept alive so ids stay unique
         self.machine_code = 0           # integrands compiled to machine code
         self.failure: str | None = None  # why compiling to machine code failed (then interpreted)

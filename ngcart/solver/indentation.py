@@ -263,16 +263,7 @@ class IndentationProblem:
         fc = FormContext(self.mesh, self.model, self.order, False, self.thickness,
                          u, p, v, q, self.u_hist, state=self.gf.components[0])
         self.fc = fc
-        # remember the effects' internal-variable fields (checkpoints store them)
-        self._fields = []
-        make_field = fc.history_field
-
-        def history_field(*args, **kw):
-            gf = make_field(*args, **kw)
-            self._fields.append(gf)
-            return gf
-
-        fc.history_field = history_field
+        self._fields = fc.fields        # the effects' internal variables (checkpoints store them)
         self.theta, self.c1, self.c2, self.dt = fc.theta, fc.c1, fc.c2, fc.dt
         a = BilinearForm(self.X)
         add_biphasic_terms(a, fc, self._compiled)

@@ -149,6 +149,22 @@ class BiphasicProblem:
         for fn in self.fc.reset_callbacks:
             fn()
 
+    def state_dict(self) -> dict:
+        """Everything that evolves during a run (for checkpoints): the solution, the previous
+        two displacements and the effects' internal variables."""
+        return {"x": self.gf.vec.FV().NumPy().copy(),
+                "u_hist": [g.vec.FV().NumPy().copy() for g in self.u_hist],
+                "fields": [g.vec.FV().NumPy().copy() for g in self.fc.fields], "ndof": self.ndof}
+
+    def load_state(self, state: dict):
+        if int(state["ndof"]) != self.ndof:
+            raise ValueError(f"the checkpoint has {state['ndof']} dofs, the problem {self.ndof}")
+        self.gf.vec.FV().NumPy()[:] = state["x"]
+        for g, v in zip(self.u_hist, state["u_hist"]):
+            g.vec.FV().NumPy()[:] = v
+        for g, v in zip(self.fc.fields, state["fields"]):
+            g.vec.FV().NumPy()[:] = v
+
     @property
     def ndof(self) -> int:
         return self.X.ndof

@@ -11,23 +11,12 @@ import textwrap
 import numpy as np
 
 from ngcart.cli import main
+from test_cli import EXPERIMENT as CLI_EXPERIMENT
 
-EXPERIMENT = """
-name = "two confined runs"
-[specimen]
-geometry = "axisymmetric"
-thickness = "1.5 mm"
-width = "3 mm"
-[test]
-kind = "confined-compression"
-control = "displacement"
-[[runs]]
-name = "fast"
-program = [{ ramp = "0.15 mm", over = "2 s" }, { hold = "30 s" }]
-[[runs]]
-name = "slow"
-program = [{ ramp = "0.15 mm", over = "10 s" }, { hold = "30 s" }]
-"""
+#: test_cli's confined plug, its measured run replaced by a second, slower ramp
+EXPERIMENT = CLI_EXPERIMENT.replace('name = "measured"\ndata = "m.csv"',
+                                    'name = "slow"\nprogram = [{ ramp = "0.15 mm", over = "10 s" }, '
+                                    '{ hold = "30 s" }]').replace('{ hold = "400 s" }', '{ hold = "30 s" }')
 
 
 def test_interrupted_confined_experiment_resumes_identically(tmp_path, monkeypatch, capsys):
@@ -53,7 +42,7 @@ def test_interrupted_confined_experiment_resumes_identically(tmp_path, monkeypat
     err = capsys.readouterr().err
     assert "interrupted; continue with the same command and --resume" in err
     ckpt = tmp_path / "cut" / "checkpoints"
-    assert (ckpt / "slow.ckpt").is_file() and not (tmp_path / "cut" / "prediction.csv").exists()
+    assert "slow" in EXPERIMENT and (ckpt / "slow.ckpt").is_file() and not (tmp_path / "cut" / "prediction.csv").exists()
     STOP[0] = False
     resumed = []
     integrate = longrun.integrate

@@ -79,6 +79,7 @@ from ..kinematics import displacement_gradient
 from ..slide import STATIONARY, SlidePath
 from .forms import FormContext, IntegrandCompiler, add_biphasic_terms
 from .newton import Newton, NewtonReport
+from .problem import load_solution_state, solution_state
 from .stepper import P_WEIGHT
 
 #: default beta in c = beta E / h_c, per contact method.  "penalty": the penalty itself
@@ -263,7 +264,6 @@ class IndentationProblem:
         fc = FormContext(self.mesh, self.model, self.order, False, self.thickness,
                          u, p, v, q, self.u_hist, state=self.gf.components[0])
         self.fc = fc
-        self._fields = fc.fields        # the effects' internal variables (checkpoints store them)
         self.theta, self.c1, self.c2, self.dt = fc.theta, fc.c1, fc.c2, fc.dt
         a = BilinearForm(self.X)
         add_biphasic_terms(a, fc, self._compiled)
@@ -644,24 +644,15 @@ class IndentationProblem:
 
     def state_dict(self) -> dict:
         """Everything that evolves during a run (for checkpoints)."""
-        return {"x": self.gf.vec.FV().NumPy().copy(),
-                "u_hist": [g.vec.FV().NumPy().copy() for g in self.u_hist],
+        return {**solution_state(self),
                 "act": self.state_act.vec.FV().NumPy().copy(),
                 "seal": self.state_seal.vec.FV().NumPy().copy(),
-                "fields": [g.vec.FV().NumPy().copy() for g in self._fields],
-                "xc": self.xc.Get(), "eps": self.eps.Get(), "stats": dict(self.stats),
-                "ndof": self.ndof}
+                "xc": self.xc.Get(), "eps": self.eps.Get(), "stats": dict(self.stats)}
 
     def load_state(self, state: dict):
-        if int(state["ndof"]) != self.ndof:
-            raise ValueError(f"the checkpoint has {state['ndof']} dofs, the problem {self.ndof}")
-        self.gf.vec.FV().NumPy()[:] = state["x"]
-        for g, v in zip(self.u_hist, state["u_hist"]):
-            g.vec.FV().NumPy()[:] = v
+        load_solution_state(self, state)
         self.state_act.vec.FV().NumPy()[:] = state["act"]
         self.state_seal.vec.FV().NumPy()[:] = state["seal"]
-        for g, v in zip(self._fields, state["fields"]):
-            g.vec.FV().NumPy()[:] = v
         self.xc.Set(float(state["xc"]))
         self.eps.Set(float(state["eps"]))
         self.stats = dict(state["stats"])

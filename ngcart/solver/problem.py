@@ -32,6 +32,25 @@ class Boundaries:
     platen: str = "top"   # rigid frictionless impermeable-or-porous platen (u_y = -delta)
 
 
+def solution_state(problem) -> dict:
+    """The evolving vectors of a device (for checkpoints): the solution, the previous two
+    displacements and the effects' internal variables (FormContext.fields)."""
+    return {"x": problem.gf.vec.FV().NumPy().copy(),
+            "u_hist": [g.vec.FV().NumPy().copy() for g in problem.u_hist],
+            "fields": [g.vec.FV().NumPy().copy() for g in problem.fc.fields], "ndof": problem.ndof}
+
+
+def load_solution_state(problem, state: dict) -> None:
+    """Restore :func:`solution_state`; a checkpoint of another mesh raises ValueError."""
+    if int(state["ndof"]) != problem.ndof:
+        raise ValueError(f"the checkpoint has {state['ndof']} dofs, the problem {problem.ndof}")
+    problem.gf.vec.FV().NumPy()[:] = state["x"]
+    for g, v in zip(problem.u_hist, state["u_hist"]):
+        g.vec.FV().NumPy()[:] = v
+    for g, v in zip(problem.fc.fields, state["fields"]):
+        g.vec.FV().NumPy()[:] = v
+
+
 class BiphasicProblem:
     """Spaces, forms and observables of one specimen with one model.
 
@@ -150,20 +169,11 @@ class BiphasicProblem:
             fn()
 
     def state_dict(self) -> dict:
-        """Everything that evolves during a run (for checkpoints): the solution, the previous
-        two displacements and the effects' internal variables."""
-        return {"x": self.gf.vec.FV().NumPy().copy(),
-                "u_hist": [g.vec.FV().NumPy().copy() for g in self.u_hist],
-                "fields": [g.vec.FV().NumPy().copy() for g in self.fc.fields], "ndof": self.ndof}
+        """Everything that evolves during a run (for checkpoints)."""
+        return solution_state(self)
 
     def load_state(self, state: dict):
-        if int(state["ndof"]) != self.ndof:
-            raise ValueError(f"the checkpoint has {state['ndof']} dofs, the problem {self.ndof}")
-        self.gf.vec.FV().NumPy()[:] = state["x"]
-        for g, v in zip(self.u_hist, state["u_hist"]):
-            g.vec.FV().NumPy()[:] = v
-        for g, v in zip(self.fc.fields, state["fields"]):
-            g.vec.FV().NumPy()[:] = v
+        load_solution_state(self, state)
 
     @property
     def ndof(self) -> int:

@@ -368,7 +368,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     use_tangent = sensitivity == "tangent" or (sensitivity == "auto" and fm.tangent_supported())
     method = "tangent-linear" if use_tangent else "finite differences on frozen time grids"
     fixed = {k: v for k, v in values.items() if k not in free}
-    cache = {"theta": None, "pred": None, "r": None, "jac": {}, "last_jac": None, "last": None}
+    cache = {"theta": None, "pred": None, "r": None, "jac": {}, "last_jac": None, "last": None,
+             "best": (math.inf, None)}       # the best evaluated point (chi2, theta)
     counts = {"nfev": 0, "njev": 0, "failures": 0, "broyden": 0, "unphysical": 0}
     broyden = False
 
@@ -404,6 +405,9 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
             return np.full(n, np.nan)
         cache["theta"], cache["pred"] = theta.copy(), pred
         cache["r"] = (np.concatenate(pred) - y) / sigma
+        chi2_now = float(cache["r"] @ cache["r"])
+        if np.isfinite(chi2_now) and chi2_now < cache["best"][0]:
+            cache["best"] = (chi2_now, theta.copy())
         if log:                      # progress only (not kept in FitResult.log)
             log(f"evaluation {counts['nfev']}: {_fmt(space.values(theta))}, "
                 f"rms/noise = {math.sqrt(np.mean(cache['r'] ** 2)):.3f}")
@@ -486,6 +490,12 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         active = np.zeros(len(free), int)
     # refresh the prediction and the grids at the optimum (the last evaluation may be a rejected trial)
     r = residuals(theta).copy()
+    if not np.all(np.isfinite(r)) and cache["best"][1] is not None:
+        note(f"the solver fails at the optimiser's end point {_fmt(space.values(theta))}; "
+             "reporting the best point evaluated instead (NOT converged)")
+        theta, success = cache["best"][1], False
+        message = "ended at the best evaluated point: the solver failed at the optimiser's end point"
+        r = residuals(theta).copy()
     if not np.all(np.isfinite(r)):
         raise SolverError(f"the solver fails at the fitted parameters {_fmt(space.values(theta))}")
     J = jacobian(theta, exact=True)

@@ -80,6 +80,30 @@ def test_a_solver_failure_makes_the_optimiser_step_back(data, monkeypatch):
     assert abs(res.values["E"] - 0.5) < 3 * res.stderr["E"]
 
 
+def test_a_fit_with_20_percent_failed_solves_reaches_the_same_optimum(data, monkeypatch):
+    """Every fifth forward solve after the start fails (20 % of the trial points, at no fixed
+    parameter set): the fit steps back from each, and ends within 0.1 standard errors of the
+    fit without failures; if the end point fails it ends at its best point, not converged."""
+    clean = fit(data, base_spec(CASE), bank=ForwardBank(data, CASE.options, rtol=CASE.rtol))
+    bank = ForwardBank(data, CASE.options, rtol=CASE.rtol)
+    fm = bank.get("small", ())
+    real = fm.tangent_jacobian
+    calls = {"n": 0, "failed": 0}
+
+    def flaky(values, names, **kw):
+        calls["n"] += 1
+        if calls["n"] % 5 == 2:
+            calls["failed"] += 1
+            raise SolverError("Newton did not converge (injected)")
+        return real(values, names, **kw)
+    monkeypatch.setattr(fm, "tangent_jacobian", flaky)
+    res = fit(data, base_spec(CASE), bank=bank)
+    assert calls["failed"] >= 2 and calls["failed"] >= 0.15 * calls["n"]
+    for name in res.free:
+        assert abs(res.values[name] - clean.values[name]) < 0.1 * clean.stderr[name]
+    assert res.success or "best point" in res.message
+
+
 def test_the_solver_failing_at_the_start_is_a_clear_error(data, monkeypatch):
     bank = ForwardBank(data, CASE.options, rtol=CASE.rtol)
     fm = bank.get("small", ())

@@ -186,7 +186,7 @@ def resolution_args(p) -> None:
     from .resolution import ACCURACIES, DEFAULT_ACCURACY
     g = p.add_argument_group("resolution (defaults: the verified table of docs/resolution.md)")
     g.add_argument("--accuracy", choices=ACCURACIES, default=None,
-                   help=f"target accuracy of the outputs (default {DEFAULT_ACCURACY}): picks mesh, "
+                   help=f"target accuracy of the outputs (default {DEFAULT_ACCURACY.replace('%', '%%')}): picks mesh, "
                         "order and time tolerance a convergence study verified for this test kind")
     g.add_argument("--maxh", type=_length, default=None, metavar="MM",
                    help="override: element size in mm (indentation: under the indenter)")

@@ -7,6 +7,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
+
 
 from .cli import _out_dir, _positive_int, _rtol  # noqa: E402  (shared argparse types)
 
@@ -90,7 +92,18 @@ def _noise(text: str, experiment) -> float:
         unit = "N" if dim != "length" else "mm"
         raise InputError(f"noise sigma {text!r} is not positive", where="--noise",
                          fix=f'give the standard deviation of the measurement noise, e.g. "0.005 {unit}"')
+    observable = "force" if dim != "length" else "displacement"
+    peaks = [float(np.max(np.abs(getattr(r.data, observable)))) for r in experiment.runs
+             if r.data is not None]
+    if peaks and v > NOISE_PLAUSIBLE * max(peaks):
+        import warnings
+        warnings.warn(f"--noise: sigma {text} is {v / max(peaks):.2g} of the largest measured "
+                      f"{observable}; implausibly large (check the unit)", stacklevel=2)
     return v
+
+
+#: a noise sigma above this fraction of the largest measured value is warned about
+NOISE_PLAUSIBLE = 0.2
 
 
 def _log(args):

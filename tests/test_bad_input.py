@@ -307,6 +307,9 @@ WARNINGS = [
     ("slide-cut", IND, exp_edit('{ hold = "3 s" }]', '{ hold = "3 s" }]\nslide = { reciprocate = "1 mm", '
                                 'speed = "1 mm/s", cycles = 2, start = "2 s" }', "ind.toml"), "it is cut there"),
     ("depth-negative-strains", DP, {"p.csv": _profile(strain_sign=-1.0)}, "every strain is negative"),
+    ("fit-noise-huge", ["fit", "{d}/fit.toml", "--model", "{d}/model.toml", "--out", "{d}/fit",
+                        "--accuracy", "fast", "--quiet", "--noise", "5 N", "--free", "E"], {},
+     "--noise: sigma 5 N is 0.83 of the largest measured force"),
 ]
 
 
@@ -347,3 +350,11 @@ def test_unwritable_out_is_refused_before_computing(d, capsys, fake_solver):
     code, _, err = run(d, capsys, ["simulate", "{d}/exp.toml", "--model", "{d}/model.toml",
                                    "--out", "{d}/ro/res"])
     assert code == 2 and "--out: no permission to write in" in err and not fake_solver
+
+
+@pytest.mark.parametrize("command", ["simulate", "fit", "diagnose", "improve", "synth", "demo",
+                                     "depth-profile", "effects"])
+def test_every_command_has_a_help_text(command, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([command, "--help"])
+    assert e.value.code == 0 and f"usage: ngcart {command}" in capsys.readouterr().out

@@ -16,7 +16,8 @@ Models: the indentation rows were verified with the paper's condition E (finite 
 depth-dependent modulus, strain-dependent permeability M = 38, tension-only fibrils: the
 stiffest model ngcart has); the confined and unconfined rows with the linear closed-form model
 (small strain, Table 1 parameters, 0.1 % strain).  :func:`choose` states which model class the
-row was verified on and says so when the user's model is outside it (:func:`is_stiff`).
+row was verified on and says so when the user's model is outside it (:func:`is_stiff`); the
+confined rows were also run on condition D by studies/convergence_stiff.py.
 
 Machine-code integrands (:func:`choose_jit`) pay where assembly dominates: indentation and
 sliding (assembly and residual 2.5-3x faster, ~1-10 s of compiling once per machine and
@@ -40,6 +41,9 @@ _VERIFICATION = "studies/verification.py"
 _INDENTATION = "studies/convergence_indentation.py"
 _CLOSED = "linear (small strain, Table 1, 0.1 % strain; closed forms)"
 _E = "stiff (the paper's condition E)"
+#: the confined rows: also run on condition D by studies/convergence_stiff.py
+_CLOSED_D = _CLOSED + " and stiff (condition D: finite strain, depth modulus, fibrils)"
+_STIFF_STUDY = "studies/convergence_stiff.py (condition D, 10 % in 2 s, held to 60 s)"
 
 
 @dataclass(frozen=True)
@@ -67,14 +71,14 @@ class Resolution:
 TABLE: tuple[Resolution, ...] = (
     # --- confined compression: graded 1D column; errors = max over the curve / peak
     Resolution("confined-compression", "fast", None, 1, 1e-2, 12, "the force (or creep) curve",
-               "ramp 3.1e-3, creep 8.4e-3 of the peak", _VERIFICATION,
-               "python studies/verification.py", _CLOSED),
+               "ramp 3.1e-3, creep 8.4e-3 of the peak; condition D 5.2e-3", _VERIFICATION,
+               "python studies/verification.py; python studies/convergence_stiff.py", _CLOSED_D),
     Resolution("confined-compression", "1%", None, 2, 1e-3, 12, "the force (or creep) curve",
-               "ramp 1.7e-3, creep 1.4e-3 of the peak", _VERIFICATION,
-               "python studies/verification.py", _CLOSED),
+               "ramp 1.7e-3, creep 1.4e-3 of the peak; condition D 1.7e-3", _VERIFICATION,
+               "python studies/verification.py; python studies/convergence_stiff.py", _CLOSED_D),
     Resolution("confined-compression", "0.1%", None, 3, 1e-5, 24, "the force (or creep) curve",
-               "ramp 4.1e-4, creep 8.2e-4 of the peak", _VERIFICATION,
-               "python studies/verification.py", _CLOSED),
+               "ramp 4.1e-4, creep 8.2e-4 of the peak; condition D 4.6e-4", _VERIFICATION,
+               "python studies/verification.py; python studies/convergence_stiff.py", _CLOSED_D),
     # --- unconfined compression: default mesh min(h, D/2)/4
     Resolution("unconfined-compression", "fast", None, 1, 1e-2, None, "the force curve",
                "axisymmetric 5.6e-3, plane strain 8.9e-3 of the peak", _VERIFICATION,
@@ -226,6 +230,11 @@ def choose(experiment, spec=None, *, accuracy: str | None = None, maxh=None, ord
         if stiff and r.models == _CLOSED:
             note = ("verified on a linear model; this model is stiff (finite strain, fibrils or "
                     "strain-dependent permeability): its resolution is not measured")
+        elif stiff and r.models == _CLOSED_D and "strain_permeability" in spec.effects:
+            note = (f"verified on a linear model and on condition D ({_STIFF_STUDY}), not with "
+                    "strain_permeability (condition E closes a confined column's pores)")
+        elif stiff and r.models == _CLOSED_D:
+            note = f"verified on a stiff model too: {_STIFF_STUDY}"
         elif not stiff and r.models == _E:
             note = "verified on condition E, a stiffer model than this one"
     use_jit, why = choose_jit(kind, jit)

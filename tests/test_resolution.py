@@ -81,7 +81,9 @@ def test_choose_kind_overrides_and_model_note(monkeypatch):
     assert (s.row.kind, s.maxh, s.rtol, s.overridden) == ("sliding", 0.4, 1e-3, ("--rtol",))
     assert "stiffer model" in s.model_note and "overridden: --rtol" in s.line()
     k = choose(_experiment("confined-compression"), stiff, order=2, jit=None)
-    assert k.overridden == () and k.jit is False and "not measured" in k.model_note
+    assert k.overridden == () and k.jit is False and "condition D" in k.model_note
+    u = choose(_experiment("unconfined-compression"), stiff)
+    assert "not measured" in u.model_note
     assert "not verified" in choose(_experiment("indentation"), accuracy="0.1%").line()
 
 
@@ -94,3 +96,19 @@ def test_jit_choice_and_fallback(monkeypatch):
     assert not resolution.choose_jit("unconfined-compression")[0]
     assert resolution.choose_jit("indentation", False) == (False, "--no-jit")
     assert resolution.choose_jit("confined-compression", True) == (True, "--jit")
+
+
+@pytest.mark.slow
+def test_confined_rows_on_a_stiff_model():
+    """studies/convergence_stiff.py's confined check (condition D, 10 % in 2 s; ~2.5 min): each
+    row's max error / peak against the finer reference stays under its accuracy and is the
+    figure the row quotes."""
+    import convergence_stiff as cs      # studies/convergence_stiff.py
+    from ngcart.setups import MeshOptions
+    kind = "confined-compression"
+    ref = cs.run(kind, *cs.REFERENCE[kind])
+    for acc in resolution.ACCURACIES:
+        r = row(kind, acc)
+        err = cs.error(cs.run(kind, MeshOptions(maxh=r.maxh, order=r.order, layers=r.layers), r.rtol), ref)
+        assert err < study.BOUND[acc]
+        assert err == pytest.approx(float(re.findall(r"\d\.\d+e-\d", r.measured)[2]), rel=0.05)

@@ -6,12 +6,13 @@ stderr with exit status 2, never as a traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, NgcartError
+from .errors import InputError, NgcartError, SolverError
 
 EXIT_ERROR = 2
 
@@ -31,6 +32,46 @@ def version() -> str:
         return "unknown"
 
 
+def _bad(problem: str, fix: str) -> argparse.ArgumentTypeError:
+    """An argparse type error that carries its fix (ArgumentParser.error splits it off)."""
+    return argparse.ArgumentTypeError(f"{problem}. Fix: {fix}")
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with ngcart's error line: every command-line error raises InputError
+    ``<option or command>: <problem>. Fix: <fix>`` (printed by :func:`main`, exit 2) instead of
+    argparse's usage text."""
+
+    def error(self, message):
+        import re
+        problem, _, fix = message.partition(". Fix: ")
+        where = self.prog
+        m = re.match(r"argument ([^:]+): (.*)", problem, re.S)
+        if m:
+            where, problem = m.group(1).split("/")[0], m.group(2)
+        if not fix:
+            fix = _usage_fix(self.prog, where, problem)
+        raise InputError(problem, where=where, fix=fix)
+
+
+def _usage_fix(prog: str, where: str, problem: str) -> str:
+    """The fix of an argparse message without one (missing, unknown or misspelt arguments)."""
+    import re
+    from .tomlio import closest
+    m = re.match(r"invalid choice: '([^']*)' \(choose from (.*)\)", problem)
+    if m:
+        allowed = [c.strip(" '") for c in m.group(2).split(",")]
+        near = closest(m.group(1), allowed)
+        return (f"did you mean '{near}'? " if near else "") + f"choose one of {', '.join(allowed)}"
+    if problem.startswith("the following arguments are required"):
+        return f"give {problem.split(': ', 1)[1]} (see '{prog} --help')"
+    if problem.startswith("expected one argument"):
+        return f"give a value after {where}"
+    if problem.startswith("unrecognized arguments"):
+        return f"remove them or check the spelling (see '{prog} COMMAND --help')"
+    return f"see '{prog} --help'"
+
+
 def _quantity(dimension: str):
     """argparse type: a positive finite quantity of ``dimension`` in internal units, given as a
     bare number ("0.2") or with a unit ("0.2 mm", "500 ms")."""
@@ -42,9 +83,11 @@ def _quantity(dimension: str):
             try:
                 v = to_internal(text, dimension)
             except InputError as e:
-                raise argparse.ArgumentTypeError(e.problem) from None
+                raise _bad(e.problem, e.fix or f"give a positive {dimension}, e.g. "
+                           + ('"0.1 mm"' if dimension == "length" else '"2 s"')) from None
         if not v > 0 or not np.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{text!r} is not a positive {dimension}")
+            raise _bad(f"{text!r} is not a positive {dimension}",
+                       f"give a {dimension} > 0, e.g. " + ('"0.1 mm"' if dimension == "length" else '"2 s"'))
         return v
     return parse
 
@@ -59,24 +102,49 @@ def _rtol(text: str) -> float:
     except ValueError:
         v = float("nan")
     if not 1e-8 <= v <= 0.1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a tolerance in [1e-8, 0.1]")
+        raise _bad(f"{text!r} is not a tolerance in [1e-8, 0.1]",
+                   "give a relative tolerance such as 1e-3 (or use --accuracy)")
     return v
 
 
-def _positive_int(what: str):
-    """argparse type: an integer >= 1 (``what`` names it in the message)."""
+def _positive_int(what: str, low: int = 1, high: int | None = None, fix: str | None = None):
+    """argparse type: an integer in [low, high] (``what`` names it in the message)."""
     def parse(text: str) -> int:
         try:
             k = int(text)
         except ValueError:
-            k = 0
-        if k < 1:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {what} >= 1")
+            k = low - 1
+        if k < low or (high is not None and k > high):
+            bound = f">= {low}" if high is None else f"in {low}..{high}"
+            raise _bad(f"{text!r} is not {what} {bound}",
+                       fix or f"give a whole number {bound}")
         return k
     return parse
 
 
-_order = _positive_int("a polynomial order")
+_order = _positive_int("a polynomial order", 1, 6,
+                       "use --order 1 to 6 (Taylor-Hood P(k+1)-P(k); 1 or 2 are usual)")
+
+
+def _out_dir(text: str) -> Path:
+    """argparse type: an output folder: not empty, not an existing file, and creatable or
+    writable (checked before any computation, so a finished run is never lost)."""
+    import os
+    if not text.strip():
+        raise _bad("the output folder is empty", "give a folder name, e.g. --out results")
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise _bad(f"{text} is a file, not a folder", "give a folder (it is created if missing)")
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise _bad(f"{probe} is a file, so {text} cannot be created", "give another folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise _bad(f"no permission to write in {probe}", "give a folder you can write to")
+    return path
 
 
 def _number(what: str, ok):
@@ -87,12 +155,13 @@ def _number(what: str, ok):
         except ValueError:
             v = float("nan")
         if not (np.isfinite(v) and ok(v)):
-            raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
+            raise _bad(f"{text!r} is not {what}", f"give {what}")
         return v
     return parse
 
 
 _nonnegative = _number("a number >= 0", lambda v: v >= 0)
+_positive = _number("a number > 0", lambda v: v > 0)
 _fraction = _number("a fraction in [0, 1]", lambda v: 0 <= v <= 1)
 
 
@@ -101,10 +170,42 @@ def _times(text: str) -> tuple:
     try:
         ts = tuple(float(t) for t in text.split(",") if t.strip())
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of times in s") from None
+        raise _bad(f"{text!r} is not a comma-separated list of times in s",
+                   "give times in s, e.g. 2,10,180") from None
     if not ts or not all(np.isfinite(t) and t >= 0 for t in ts):
-        raise argparse.ArgumentTypeError(f"{text!r}: times must be numbers >= 0 (s)")
+        raise _bad(f"{text!r}: times must be numbers >= 0 (s)", "give times in s, e.g. 2,10,180")
     return tuple(sorted(ts))
+
+
+# ----------------------------------------------------------------------------- resolution
+
+
+def resolution_args(p) -> None:
+    """--accuracy, the expert overrides --maxh/--order/--rtol/--layers and --jit/--no-jit, for
+    every command that runs the solver (defaults: ngcart.resolution.TABLE)."""
+    from .resolution import ACCURACIES, DEFAULT_ACCURACY
+    g = p.add_argument_group("resolution (defaults: the verified table of docs/resolution.md)")
+    g.add_argument("--accuracy", choices=ACCURACIES, default=None,
+                   help=f"target accuracy of the outputs (default {DEFAULT_ACCURACY.replace('%', '%%')}): picks mesh, "
+                        "order and time tolerance a convergence study verified for this test kind")
+    g.add_argument("--maxh", type=_length, default=None, metavar="MM",
+                   help="override: element size in mm (indentation: under the indenter)")
+    g.add_argument("--order", type=_order, default=None, metavar="K",
+                   help="override: Taylor-Hood order k (u: k+1, p: k), 1..6")
+    g.add_argument("--rtol", type=_rtol, default=None, metavar="TOL",
+                   help="override: relative local error per time step")
+    g.add_argument("--layers", type=_positive_int("a number of layers"), default=None, metavar="N",
+                   help="override: element layers of a confined-compression column")
+    g.add_argument("--jit", action=argparse.BooleanOptionalAction, default=None,
+                   help="machine-code integrands (default: on for indentation when a C++ "
+                        "compiler is present)")
+
+
+def resolution_of(args, experiment, spec):
+    """The :class:`ngcart.resolution.Chosen` of the parsed options (--accuracy and overrides)."""
+    from .resolution import choose
+    return choose(experiment, spec, accuracy=args.accuracy, maxh=args.maxh, order=args.order,
+                  rtol=args.rtol, layers=args.layers, jit=args.jit)
 
 
 # ----------------------------------------------------------------------------- simulate
@@ -117,18 +218,13 @@ def _add_simulate(sub) -> None:
                                    "for force control) to DIR.")
     p.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml")
     p.add_argument("--model", required=True, type=Path, metavar="MODEL.toml")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR")
-    p.add_argument("--maxh", type=_length, default=None, metavar="MM",
-                   help="maximum mesh size in mm (default: chosen by the solver)")
-    p.add_argument("--order", type=_order, default=2, metavar="K", help="polynomial order (default 2)")
-    p.add_argument("--rtol", type=_rtol, default=1e-3, metavar="TOL",
-                   help="relative local error per time step of the force (default 1e-3; "
-                        "about that fraction of the peak over the whole curve)")
+    p.add_argument("--out", required=True, type=_out_dir, metavar="DIR")
+    resolution_args(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--resume", action="store_true",
-                   help="continue an interrupted run from DIR/checkpoints (finished runs are "
-                        "kept, the run in progress continues from its last checkpoint; the "
-                        "result equals an uninterrupted run)")
+                   help="continue an interrupted run from DIR/checkpoints (written every 50 "
+                        "steps; finished runs are kept, the run in progress continues from its "
+                        "last checkpoint; the result equals an uninterrupted run)")
     g = p.add_argument_group("indentation outputs")
     g.add_argument("--vtu-every", type=_time, default=None, metavar="S",
                    help="write a ParaView time series (DIR/vtu/<run>.pvd: u, p, Darcy flux, "
@@ -190,14 +286,29 @@ def cmd_simulate(args) -> int:
             mu_eq=MU_EQ if args.mu_eq is None else args.mu_eq,
             phi=PHI if args.phi is None else args.phi, profile_times=args.profile_times,
             vtu_every=args.vtu_every)
+        t_end = max(r.history.t_end for r in experiment.runs)
+        late = [t for t in args.profile_times if t > t_end]
+        if late:
+            import warnings
+            warnings.warn(f"--profile-times: {', '.join(f'{t:g}' for t in late)} s after the end of "
+                          f"every run (t = {t_end:g} s) are not written", stacklevel=2)
     elif args.vtu_every is not None or args.profile_times or args.mu_eq is not None \
             or args.phi is not None:
         raise InputError("--vtu-every, --profile-times, --mu-eq and --phi are indentation outputs",
                          where="ngcart simulate", fix=f"remove them for a {experiment.test.kind} test")
-    if args.resume or kw:
-        kw.update(out=out, resume=args.resume)
-    results = simulate_experiment(experiment, spec, maxh=args.maxh, order=args.order,
-                                  rtol=args.rtol, progress=not args.quiet, **kw)
+    kw.update(out=out, resume=args.resume)     # checkpoints always: any run can be resumed
+    res = resolution_of(args, experiment, spec)
+    integrands = []
+    say = (lambda m: None) if args.quiet else (lambda m: print(f"ngcart: {m}", flush=True))
+    say(res.line())
+
+    def log(m):
+        integrands.append(m.partition(": ")[2])
+        say(f"{m} ({res.jit_reason})")
+    results = simulate_experiment(experiment, spec, maxh=res.maxh, order=res.order, rtol=res.rtol,
+                                  layers=res.layers, jit=res.jit, progress=not args.quiet,
+                                  log=log, **kw)
+    res = dataclasses.replace(res, integrands=integrands[0] if integrands else "")
     out.mkdir(parents=True, exist_ok=True)
     unit = experiment.specimen.force_unit
     write_prediction_csv(out / "prediction.csv", results, unit)
@@ -208,7 +319,8 @@ def cmd_simulate(args) -> int:
                        "geometry": experiment.specimen.geometry, "kind": experiment.test.kind,
                        "control": experiment.test.control},
         "model": model_summary(spec, registry_catalog),
-        "mesh": {"maxh_mm": args.maxh, "order": args.order},
+        "mesh": {"maxh_mm": res.maxh, "order": res.order},
+        "resolution": res.summary(),
         "runs": [run_summary(r, unit) for r in results],
     })
     written = ["prediction.csv", "summary.json", plot_curves(out / "force.png", results, experiment).name]
@@ -217,9 +329,26 @@ def cmd_simulate(args) -> int:
     if indentation:
         from .outputs import write_indentation_files
         written += write_indentation_files(out, indentation)
+    removed = _remove_stale(out, written)
     if not args.quiet:
-        print(f"ngcart: wrote {', '.join(written)} to {out}")
+        print(f"ngcart: wrote {', '.join(written)} to {out}"
+              + (f" (removed {', '.join(removed)} of an earlier run)" if removed else ""))
     return 0
+
+
+#: every file ``ngcart simulate`` may write into --out (a later run removes those it does not
+#: rewrite, so no stale file of another run stays beside the new results)
+SIMULATE_FILES = ("prediction.csv", "summary.json", "force.png", "displacement.png",
+                  "indentation.csv", "profiles.csv", "contact.png")
+
+
+def _remove_stale(out: Path, written) -> list:
+    removed = []
+    for name in SIMULATE_FILES:
+        if name not in written and (out / name).is_file():
+            (out / name).unlink()
+            removed.append(name)
+    return removed
 
 
 # ----------------------------------------------------------------------------- effects
@@ -274,9 +403,9 @@ def _add_depth_profile(sub) -> None:
                                    "a, b, c, eps0 and the [parameters] lines for depth_modulus, and "
                                    "write a figure like the paper's Fig. 6.")
     p.add_argument("csv", type=Path, metavar="STRAIN.csv")
-    p.add_argument("--out", type=Path, default=Path("."), metavar="DIR",
+    p.add_argument("--out", type=_out_dir, default=Path("."), metavar="DIR",
                    help="folder for depth_profile.png (default: current folder)")
-    p.add_argument("--E0", type=float, default=None, metavar="MPA",
+    p.add_argument("--E0", type=_positive, default=None, metavar="MPA",
                    help="plot E(x) in MPa for this E0 (default: E(x)/E0)")
     p.set_defaults(func=cmd_depth_profile)
 
@@ -302,31 +431,68 @@ def _commands():
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ngcart", description="Biphasic cartilage finite elements (NGSolve).")
+    p = ArgumentParser(prog="ngcart", description="Biphasic cartilage finite elements (NGSolve).")
     p.add_argument("--version", action="version", version=f"ngcart {version()}")
+    p.add_argument("--debug", action="store_true",
+                   help="show the traceback of an unexpected error (also anywhere after COMMAND)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in _commands():
         add(sub)
     return p
 
 
+BUG_REPORT = ("this is a bug in ngcart: please report it with the command line and its input "
+              "files (run again with --debug for the traceback)")
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """warnings.showwarning for the command line: ``ngcart: warning: <message>`` on one line."""
+    print(f"ngcart: warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
-    """Run the command line; returns the exit status (0 ok, 2 error)."""
-    args = parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except NgcartError as e:
-        print(f"ngcart: error: {' '.join(str(e).split())}", file=sys.stderr)
-    except OSError as e:
-        print(f"ngcart: error: {f'{e.filename}: {e.strerror}' if e.filename else e}", file=sys.stderr)
-    except KeyboardInterrupt:
-        hint = ""
-        if getattr(args, "command", None) == "simulate" and getattr(args, "out", None) is not None \
-                and (Path(args.out) / "checkpoints").is_dir():
-            hint = f"; continue with the same command and --resume (checkpoints in {args.out}/checkpoints)"
-        print(f"ngcart: interrupted{hint}", file=sys.stderr)
-        return 130
+    """Run the command line; returns the exit status (0 ok, 2 error, 130 interrupted).
+
+    Every error -- a bad option, a bad file, a solver failure, an unexpected exception (a bug;
+    its traceback with --debug) -- is one line ``ngcart: error: ...`` on stderr."""
+    import warnings
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
+    args = None
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning
+        try:
+            args = parser().parse_args(argv)
+            return args.func(args)
+        except NgcartError as e:
+            text = e.line() if isinstance(e, SolverError) else str(e)
+            print(f"ngcart: error: {' '.join(text.split())}", file=sys.stderr)
+        except KeyboardInterrupt:
+            print(f"ngcart: interrupted{_resume_hint(args)}", file=sys.stderr)
+            return 130
+        except MemoryError:
+            print("ngcart: error: out of memory. Fix: a coarser mesh (a larger --maxh) or "
+                  "--accuracy fast.", file=sys.stderr)
+        except OSError as e:
+            where = f"{e.filename}: " if e.filename else ""
+            print(f"ngcart: error: {where}{e.strerror or e}. Fix: check the path and its "
+                  "permissions.", file=sys.stderr)
+        except Exception as e:
+            if debug:
+                raise
+            text = " ".join(str(e).split())[:300]
+            print(f"ngcart: error: internal error ({type(e).__name__}: {text}). Fix: {BUG_REPORT}.",
+                  file=sys.stderr)
     return EXIT_ERROR
+
+
+def _resume_hint(args) -> str:
+    out = getattr(args, "out", None)
+    if getattr(args, "command", None) == "simulate" and out is not None \
+            and (Path(out) / "checkpoints").is_dir():
+        return f"; continue with the same command and --resume (checkpoints in {out}/checkpoints)"
+    return ""
 
 
 if __name__ == "__main__":

@@ -186,6 +186,8 @@ class FitResult:
                           "sensitivities": self.sensitivity,
                           "wall_time_s": self.wall_time},
             "log": list(self.log),
+            **({"resolution": self.bank.resolution} if self.bank is not None
+               and self.bank.resolution else {}),
         }
 
     def report(self) -> str:
@@ -217,6 +219,8 @@ class FitResult:
                 if a > 0.1 and np.isfinite(c):
                     lines.append(f"    C({x}, {y}) = {c:+.3f}")
         lines.append(f"[[Identifiability]] {self.identifiability['verdict']}")
+        if self.bank is not None and self.bank.resolution:
+            lines.append(f"[[Resolution]] {self.bank.resolution['statement']}")
         if self.log:
             lines.append("[[Log]]")
             lines += [f"    {m}" for m in self.log]
@@ -334,6 +338,11 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     params = catalog(effects, effect_options)
     values = {n: values.get(n, p.default) for n, p in params.items()}
     free = tuple(free or spec_free or default_free(params))
+    twice = sorted({n for n in free if free.count(n) > 1})
+    if twice:
+        raise InputError(f"parameter {', '.join(map(repr, twice))} is named more than once",
+                         where="--free" if free != spec_free else "[fit] free",
+                         fix="name each free parameter once, e.g. --free E,k0")
     for n in free:
         if n not in params:
             raise InputError(f"unknown free parameter {n!r}", where="[fit] free",
@@ -359,7 +368,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     use_tangent = sensitivity == "tangent" or (sensitivity == "auto" and fm.tangent_supported())
     method = "tangent-linear" if use_tangent else "finite differences on frozen time grids"
     fixed = {k: v for k, v in values.items() if k not in free}
-    cache = {"theta": None, "pred": None, "r": None, "jac": {}, "last_jac": None, "last": None}
+    cache = {"theta": None, "pred": None, "r": None, "jac": {}, "last_jac": None, "last": None,
+             "best": (math.inf, None)}       # the best evaluated point (chi2, theta)
     counts = {"nfev": 0, "njev": 0, "failures": 0, "broyden": 0, "unphysical": 0}
     broyden = False
 
@@ -389,12 +399,15 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
             cache["unphysical"] = unphysical[0] if unphysical else None
         except (SolverError, InputError) as e:
             counts["failures"] += 1
-            cache["theta"] = None
+            cache["theta"], cache["error"] = None, " ".join(str(e).split())
             note(f"solver failed at {_fmt(space.values(theta))}: {e} -> stepping back "
                  "(non-finite residual, the optimiser shrinks its step)")
             return np.full(n, np.nan)
         cache["theta"], cache["pred"] = theta.copy(), pred
         cache["r"] = (np.concatenate(pred) - y) / sigma
+        chi2_now = float(cache["r"] @ cache["r"])
+        if np.isfinite(chi2_now) and chi2_now < cache["best"][0]:
+            cache["best"] = (chi2_now, theta.copy())
         if log:                      # progress only (not kept in FitResult.log)
             log(f"evaluation {counts['nfev']}: {_fmt(space.values(theta))}, "
                 f"rms/noise = {math.sqrt(np.mean(cache['r'] ** 2)):.3f}")
@@ -453,7 +466,9 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
             theta0, r0 = th, r1
     if not np.all(np.isfinite(r0)):
         raise SolverError("the solver fails at the starting parameters "
-                          f"({_fmt(space.values(theta0))}); give start values closer to the data")
+                          f"({_fmt(space.values(theta0))}): {cache.get('error', 'non-finite residuals')}",
+                          fix="give start values closer to the data in the model file, a smaller "
+                              "load, or an effect that keeps the state valid (see the message)")
     residuals(theta0)                      # the cache and the grids belong to the chosen start
     note(f"start: {_fmt(space.values(theta0))}, rms/noise = {math.sqrt(np.mean(r0 ** 2)):.3f}")
     if optimize:
@@ -475,6 +490,12 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         active = np.zeros(len(free), int)
     # refresh the prediction and the grids at the optimum (the last evaluation may be a rejected trial)
     r = residuals(theta).copy()
+    if not np.all(np.isfinite(r)) and cache["best"][1] is not None:
+        note(f"the solver fails at the optimiser's end point {_fmt(space.values(theta))}; "
+             "reporting the best point evaluated instead (NOT converged)")
+        theta, success = cache["best"][1], False
+        message = "ended at the best evaluated point: the solver failed at the optimiser's end point"
+        r = residuals(theta).copy()
     if not np.all(np.isfinite(r)):
         raise SolverError(f"the solver fails at the fitted parameters {_fmt(space.values(theta))}")
     J = jacobian(theta, exact=True)

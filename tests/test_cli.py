@@ -51,25 +51,6 @@ def files(tmp_path):
     return tmp_path
 
 
-@pytest.fixture
-def fake_solver(monkeypatch):
-    calls = []
-
-    def simulate_experiment(experiment, model_spec, *, maxh=None, order=2, rtol=1e-3, progress=True, **kw):
-        calls.append(dict(experiment=experiment, spec=model_spec, maxh=maxh, order=order, progress=progress))
-        out = []
-        for run in experiment.runs:
-            t = np.linspace(0, run.history.t_end, 50)
-            u = run.history(t)
-            f = 20 * u * np.exp(-t / 100)
-            out.append(RunResult(run.name, t, u, f, {"steps": 50, "newton_iterations": np.int64(120)}))
-        return out
-
-    monkeypatch.setitem(sys.modules, "ngcart.simulate",
-                        types.SimpleNamespace(simulate_experiment=simulate_experiment))
-    return calls
-
-
 def run_main(capsys, *argv):
     code = main([str(a) for a in argv])
     out, err = capsys.readouterr()
@@ -91,7 +72,12 @@ def test_simulate_writes_csv_json_png(files, fake_solver, capsys):
     assert len(rows) == 1 + 2 * 50 and {r[0] for r in rows[1:]} == {"ramp 5 s", "measured"}
 
     s = json.loads((out / "summary.json").read_text())
-    assert set(s) == {"ngcart_version", "experiment", "model", "mesh", "runs"}
+    assert set(s) == {"ngcart_version", "experiment", "model", "mesh", "resolution", "runs"}
+    res = s["resolution"]      # the table's confined 1 % row, --maxh and --order overridden
+    assert (res["accuracy"], res["kind"], res["rtol"]) == ("1%", "confined-compression", 1e-3)
+    assert res["layers"] is None            # --maxh sets the column's layers (h / maxh)
+    assert res["overridden"] == ["--maxh", "--order"] and res["source"] == "studies/verification.py"
+    assert res["jit"] is False and "resolution: 1 % of the force" in res["statement"]
     assert s["ngcart_version"] not in ("", "unknown")
     assert s["experiment"]["name"] == "plug 3, confined"
     assert s["model"]["parameters"]["E"] == {"value": 0.5, "unit": "MPa"}
@@ -129,20 +115,21 @@ def test_solver_error_is_reported_without_traceback(files, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "ngcart.simulate", types.SimpleNamespace(simulate_experiment=failing))
     code, _, err = run_main(capsys, "simulate", files / "exp.toml", "--model", files / "model.toml",
                             "--out", files / "res")
-    assert code == 2 and err == "ngcart: error: Newton did not converge at t = 3.2 s even with dt = 1e-6 s\n"
+    assert code == 2 and err == ("ngcart: error: Newton did not converge at t = 3.2 s even with dt = 1e-6 s. "
+                                 f"Fix: {SolverError.FIX}.\n")
 
 
 @pytest.mark.parametrize("args, text", [
     (["--maxh", "-1"], "not a positive length"),
     (["--maxh", "2 s"], "is a time, not a length"),
-    (["--order", "0"], "polynomial order >= 1"),
+    (["--order", "0"], "polynomial order in 1..6"),
     ([], "--model"),
 ])
 def test_bad_options_exit_2(files, capsys, args, text):
     argv = ["simulate", files / "exp.toml", "--out", files / "r"] + (["--model", files / "model.toml"] if args else [])
-    with pytest.raises(SystemExit) as e:
-        main([str(a) for a in argv + args])
-    assert e.value.code == 2 and text in capsys.readouterr().err
+    assert main([str(a) for a in argv + args]) == 2
+    err = capsys.readouterr().err
+    assert text in err and err.startswith("ngcart: error: ") and err.count("\n") == 1 and ". Fix: " in err
 
 
 def test_subprocess_missing_file_no_traceback(tmp_path):
@@ -161,6 +148,9 @@ def test_force_control_also_plots_displacement(files, fake_solver, capsys):
     code, out, err = run_main(capsys, "simulate", files / "exp.toml", "--model", files / "model.toml",
                               "--out", files / "res")
     assert code == 0 and err == ""
-    assert out == f"ngcart: wrote prediction.csv, summary.json, force.png, displacement.png to {files / 'res'}\n"
+    lines = out.splitlines()
+    assert lines[0].startswith("ngcart: resolution: 1 % of the force (or creep) curve (confined-compression: "
+                               "12 layers, order 2, rtol 0.001), from studies/verification.py")
+    assert lines[-1] == f"ngcart: wrote prediction.csv, summary.json, force.png, displacement.png to {files / 'res'}"
     assert (files / "res" / "displacement.png").read_bytes()[:4] == b"\x89PNG"
     assert fake_solver[0]["experiment"].drive_quantity == "force" and fake_solver[0]["progress"] is True

@@ -46,6 +46,8 @@ class FormContext:
     c2: Parameter = field(default_factory=lambda: Parameter(0.0))
     accept_callbacks: list = field(default_factory=list)
     reset_callbacks: list = field(default_factory=list)
+    #: the internal-variable fields of :meth:`history_field` (checkpoints store them)
+    fields: list = field(default_factory=list)
     #: the device's displacement GridFunction (the accepted u_n inside on_accept callbacks), or None
     state: object = None
 
@@ -64,6 +66,7 @@ class FormContext:
         """A discontinuous field (L2, order 2k) for an internal variable; zeroed on reset."""
         gf = GridFunction(L2(self.mesh, order=2 * self.order, dim=components))
         self.reset_callbacks.append(lambda: gf.vec.FV().NumPy().fill(0.0))
+        self.fields.append(gf)
         return gf
 
     def on_accept(self, fn):
@@ -91,6 +94,15 @@ class IntegrandCompiler:
         self.jit = bool(jit)
         self._done: dict = {}           # id(cf) -> (cf, compiled); cf kept alive so ids stay unique
         self.machine_code = 0           # integrands compiled to machine code
+        self.failure: str | None = None  # why compiling to machine code failed (then interpreted)
+
+    def describe(self) -> str:
+        """Which evaluation the integrands use, in a few words (for the one line of the CLI)."""
+        if self.machine_code and self.failure is None:
+            return f"machine code ({self.machine_code} integrands compiled)"
+        if self.failure is not None:
+            return f"interpreted (compiling to machine code failed: {self.failure})"
+        return "interpreted (NGSolve's Compile())"
 
     def __call__(self, cf, *, heavy: bool = True):
         hit = self._done.get(id(cf))
@@ -103,6 +115,7 @@ class IntegrandCompiler:
                     out = cf.Compile(realcompile=True, wait=True)
                 self.machine_code += 1
             except Exception as e:      # no C++ compiler or headers: NGSolve raises
+                self.failure = " ".join(str(e).split())[:200]
                 warnings.warn(f"jit: compiling an integrand to machine code failed ({e}); "
                               "using NGSolve's interpreted evaluation instead", stacklevel=2)
                 self.jit = False

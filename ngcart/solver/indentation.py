@@ -79,6 +79,7 @@ from ..kinematics import displacement_gradient
 from ..slide import STATIONARY, SlidePath
 from .forms import FormContext, IntegrandCompiler, add_biphasic_terms
 from .newton import Newton, NewtonReport
+from .problem import load_solution_state, solution_state
 from .stepper import P_WEIGHT
 
 #: default beta in c = beta E / h_c, per contact method.  "penalty": the penalty itself
@@ -263,16 +264,6 @@ class IndentationProblem:
         fc = FormContext(self.mesh, self.model, self.order, False, self.thickness,
                          u, p, v, q, self.u_hist, state=self.gf.components[0])
         self.fc = fc
-        # remember the effects' internal-variable fields (checkpoints store them)
-        self._fields = []
-        make_field = fc.history_field
-
-        def history_field(*args, **kw):
-            gf = make_field(*args, **kw)
-            self._fields.append(gf)
-            return gf
-
-        fc.history_field = history_field
         self.theta, self.c1, self.c2, self.dt = fc.theta, fc.c1, fc.c2, fc.dt
         a = BilinearForm(self.X)
         add_biphasic_terms(a, fc, self._compiled)
@@ -653,24 +644,15 @@ class IndentationProblem:
 
     def state_dict(self) -> dict:
         """Everything that evolves during a run (for checkpoints)."""
-        return {"x": self.gf.vec.FV().NumPy().copy(),
-                "u_hist": [g.vec.FV().NumPy().copy() for g in self.u_hist],
+        return {**solution_state(self),
                 "act": self.state_act.vec.FV().NumPy().copy(),
                 "seal": self.state_seal.vec.FV().NumPy().copy(),
-                "fields": [g.vec.FV().NumPy().copy() for g in self._fields],
-                "xc": self.xc.Get(), "eps": self.eps.Get(), "stats": dict(self.stats),
-                "ndof": self.ndof}
+                "xc": self.xc.Get(), "eps": self.eps.Get(), "stats": dict(self.stats)}
 
     def load_state(self, state: dict):
-        if int(state["ndof"]) != self.ndof:
-            raise ValueError(f"the checkpoint has {state['ndof']} dofs, the problem {self.ndof}")
-        self.gf.vec.FV().NumPy()[:] = state["x"]
-        for g, v in zip(self.u_hist, state["u_hist"]):
-            g.vec.FV().NumPy()[:] = v
+        load_solution_state(self, state)
         self.state_act.vec.FV().NumPy()[:] = state["act"]
         self.state_seal.vec.FV().NumPy()[:] = state["seal"]
-        for g, v in zip(self._fields, state["fields"]):
-            g.vec.FV().NumPy()[:] = v
         self.xc.Set(float(state["xc"]))
         self.eps.Set(float(state["eps"]))
         self.stats = dict(state["stats"])
@@ -695,6 +677,11 @@ class IndentationProblem:
     @property
     def ndof(self) -> int:
         return self.X.ndof
+
+    @property
+    def integrands(self) -> str:
+        """How the integrands are evaluated: machine code or interpreted (IntegrandCompiler)."""
+        return self._compiled.describe()
 
 
 class ActiveSetNewton(Newton):
@@ -989,6 +976,9 @@ def build_indentation(specimen, test, model, *, maxh=None, order=2, runs=(), jit
                          f"~{a:.2g} mm runs off the {L:g} mm strip", where="[[runs]] slide",
                          fix="use a longer strip (the paper's sliding model is 25 mm long) or a "
                              "shorter stroke")
+    from ..setups import check_size, triangle_dofs
+    fine = (zone[1] - zone[0]) * min(h, h / 3)
+    check_size(triangle_dofs(fine / hf ** 2 + (L * h - fine) / hc ** 2, order))
     mesh = geometries.indentation_strip(L, h, maxh=hc, fine_maxh=hf, fine_zone=zone,
                                         fine_depth=min(h, h / 3), quads=quads)
     if hasattr(test, "option"):                 # [test] seepage, drainage, contact, penalty_factor

@@ -47,7 +47,7 @@ class ForwardModel:
     """``ForwardModel(experiment, model)``; ``predict(values)``, ``jacobian(values, names)``."""
 
     def __init__(self, experiment, model, options: MeshOptions = MeshOptions(), *,
-                 rtol: float = 1e-4, newton_tol: float = 1e-10, jit: bool = False):
+                 rtol: float = 1e-4, newton_tol: float = 1e-10, jit: bool = False, executor=None):
         self.experiment, self.model, self.options = experiment, model, options
         self.rtol, self.newton_tol = rtol, newton_tol
         self.problem = build_problem(experiment.specimen, experiment.test, model, options, jit=jit,
@@ -58,6 +58,10 @@ class ForwardModel:
         self.trajectories = [None] * len(experiment.runs)
         self.evaluations = 0
         self._tangents: dict = {}        # name set -> TangentLinear (forms built once)
+        self.remote = None if executor is None or executor.workers < 2 or len(experiment.runs) < 2 \
+            else RemoteRuns(executor, (experiment, model.kinematics, tuple(model.effect_names),
+                                       dict(model.options or {}), options, rtol, newton_tol, jit),
+                            range(len(experiment.runs)))
 
     def subset(self, indices) -> "ForwardModel":
         """A forward model of the runs ``indices`` that shares this one's problem, model and
@@ -73,6 +77,7 @@ class ForwardModel:
         view.trajectories = [None] * len(indices)
         view.evaluations = 0
         view._tangents = self._tangents
+        view.remote = None if self.remote is None or len(indices) < 2 else self.remote.subset(indices)
         return view
 
     # -- data ------------------------------------------------------------------------------
@@ -97,18 +102,47 @@ class ForwardModel:
         """Run every run; adapt=False replays the stored time grids (same steps as before)."""
         if values:
             self.model.set(**values)
-        out = []
-        for i, run in enumerate(self.experiment.runs):
-            grid = None if (adapt or self.grids[i] is None) else self.grids[i]
-            if hasattr(self.problem, "configure_run"):     # per-run device set-up (indenter path)
-                self.problem.configure_run(run)
-            traj = integrate(self.problem, run.history, control=self.control, rtol=self.rtol,
-                             newton_tol=self.newton_tol, times=grid)
-            if grid is None:
+        out = [traj for traj, _, _ in self._solve_all(adapt, None)]
+        self.evaluations += 1
+        return out
+
+    def solve_run(self, i: int, grid=None, names=None):
+        """(trajectory, observable at the sample times, Jacobian or None) of run ``i`` at the
+        model's current values: ``grid`` replays a time grid (None adapts), ``names`` adds the
+        tangent-linear sensitivities to those parameters.  Stores the grid and trajectory."""
+        run = self.experiment.runs[i]
+        tl = None
+        if names is not None:
+            from .solver.tangent import TangentLinear
+            names = tuple(names)
+            if names not in self._tangents:
+                self._tangents[names] = TangentLinear(self.problem, names)
+            tl = self._tangents[names]
+        if hasattr(self.problem, "configure_run"):     # per-run device set-up (indenter path)
+            self.problem.configure_run(run)
+        traj = integrate(self.problem, run.history, control=self.control, rtol=self.rtol,
+                         newton_tol=self.newton_tol, times=grid, tangent=tl)
+        if grid is None:
+            self.grids[i] = traj.time
+        self.trajectories[i] = traj
+        pred = self._observe(traj, i)
+        jac = None
+        if tl is not None:
+            curves = tl.force if self.observable == "force" else tl.delta
+            cols = [self._observe_curve(traj, np.asarray(curves[n]), i) for n in names]
+            jac = np.column_stack(cols) if cols else np.zeros((len(pred), 0))
+        return traj, pred, jac
+
+    def _solve_all(self, adapt: bool, names) -> list:
+        """solve_run of every run, here or on the remote workers (same results)."""
+        grids = [None if (adapt or g is None) else g for g in self.grids]
+        if self.remote is None:
+            return [self.solve_run(i, grids[i], names) for i in range(len(self.experiment.runs))]
+        out = self.remote.solve(dict(self.model.values), grids, names)
+        for i, (traj, _, _) in enumerate(out):
+            if grids[i] is None:
                 self.grids[i] = traj.time
             self.trajectories[i] = traj
-            out.append(traj)
-        self.evaluations += 1
         return out
 
     def _observe(self, traj, i):
@@ -130,28 +164,10 @@ class ForwardModel:
         back-substitution with the step's factorised tangent (ngcart.solver.tangent).  The
         sensitivity curves are interpolated to the sample times like the prediction.
         """
-        from .solver.tangent import TangentLinear
-        names = tuple(names)
-        if names not in self._tangents:
-            self._tangents[names] = TangentLinear(self.problem, names)
-        tl = self._tangents[names]
         self.model.set(**values)
-        preds, jacs = [], []
-        for i, run in enumerate(self.experiment.runs):
-            grid = None if (adapt or self.grids[i] is None) else self.grids[i]
-            if hasattr(self.problem, "configure_run"):     # per-run device set-up (indenter path)
-                self.problem.configure_run(run)
-            traj = integrate(self.problem, run.history, control=self.control, rtol=self.rtol,
-                             newton_tol=self.newton_tol, times=grid, tangent=tl)
-            if grid is None:
-                self.grids[i] = traj.time
-            self.trajectories[i] = traj
-            preds.append(self._observe(traj, i))
-            curves = tl.force if self.observable == "force" else tl.delta
-            cols = [self._observe_curve(traj, np.asarray(curves[n]), i) for n in names]
-            jacs.append(np.column_stack(cols) if cols else np.zeros((len(preds[-1]), 0)))
+        out = self._solve_all(adapt, tuple(names))
         self.evaluations += 1
-        return preds, jacs
+        return [p for _, p, _ in out], [j for _, _, j in out]
 
     def _observe_curve(self, traj, y, i):
         ts = self.sample_times(i)
@@ -192,3 +208,45 @@ class ForwardModel:
                 jac[i][:, j] = c
         self.model.set(**values)
         return base, jac
+
+
+class RemoteRuns:
+    """The runs of a forward model solved as tasks of an executor (:mod:`ngcart.executor`), each
+    worker keeping its own forward model of the experiment (mesh, forms, compiled integrands,
+    tangent forms) between evaluations.  ``recipe`` = (experiment, kinematics, effect names, effect
+    options, mesh options, rtol, newton_tol, jit) builds it; ``indices``: this view's runs in the
+    recipe's experiment.  The longest runs (most steps last time) are submitted first."""
+
+    def __init__(self, executor, recipe, indices, token=None):
+        import uuid
+        self.executor, self.recipe, self.indices = executor, recipe, tuple(indices)
+        self.token = token or uuid.uuid4().hex
+        self.cost = [0] * len(self.indices)
+
+    def subset(self, indices) -> "RemoteRuns":
+        return RemoteRuns(self.executor, self.recipe, [self.indices[i] for i in indices], self.token)
+
+    def solve(self, values: dict, grids, names) -> list:
+        order = sorted(range(len(self.indices)), key=lambda k: -self.cost[k])
+        tasks = [(self.token, self.recipe, self.indices[k], values, grids[k], names) for k in order]
+        out = [None] * len(order)
+        for k, res in zip(order, self.executor.map(solve_remote_run, tasks)):
+            out[k] = res
+            self.cost[k] = len(res[0].time)
+        return out
+
+
+def solve_remote_run(task):
+    """Executor task: (trajectory, prediction, Jacobian) of one run (see :class:`RemoteRuns`)."""
+    from .executor import worker_cache
+    token, recipe, i, values, grid, names = task
+
+    def build():
+        from .model import Biphasic
+        experiment, kin, effects, effect_options, options, rtol, newton_tol, jit = recipe
+        model = Biphasic(kin, effects, options=effect_options or None)
+        return ForwardModel(experiment, model, options, rtol=rtol, newton_tol=newton_tol, jit=jit)
+
+    fm = worker_cache(("forward", token), build)
+    fm.model.set(**values)
+    return fm.solve_run(i, grid, names)

@@ -1,4 +1,4 @@
-"""Command-line subcommands of the measurement loop: fit, diagnose, improve, synth, demo.
+"""Command-line subcommands of the measurement loop: fit, diagnose, improve, batch, synth, demo.
 
 Registered in :data:`ngcart.cli.COMMANDS`; each writes JSON, TOML and PNG files into ``--out``.
 """
@@ -11,6 +11,7 @@ from pathlib import Path
 from .cli import _positive_int, _rtol  # noqa: E402  (shared argparse types)
 
 _layers = _positive_int("a number of layers")
+_workers = _positive_int("a number of workers")
 
 
 def _mesh_args(p, rtol: float = 3e-4):
@@ -34,6 +35,8 @@ def _loop_args(p):
                    help='noise sigma of the observable, e.g. "0.005 N" (default: the experiment '
                         "file's noise, else estimated from the data)")
     _mesh_args(p)
+    p.add_argument("--workers", type=_workers, default=1, metavar="N",
+                   help="solve the runs of the experiment in N worker processes (default 1: here)")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
 
 
@@ -56,7 +59,11 @@ def _inputs(args):
     if args.noise is not None:
         dim = experiment.specimen.force_dimension if experiment.test.control == "displacement" else "length"
         noise = to_internal(args.noise, dim, where="--noise")
-    bank = ForwardBank(experiment, _options(args), rtol=args.rtol)
+    executor = None
+    if getattr(args, "workers", 1) > 1 and len(experiment.runs) > 1:
+        from .executor import ProcessExecutor
+        executor = ProcessExecutor(min(args.workers, len(experiment.runs)))
+    bank = ForwardBank(experiment, _options(args), rtol=args.rtol, executor=executor)
     return experiment, spec, free, noise, bank
 
 
@@ -148,6 +155,63 @@ def cmd_improve(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- batch
+
+
+def _add_batch(sub):
+    p = sub.add_parser("batch", help="the improve loop on many experiment files, as Dask tasks",
+                       description="Run 'improve' from MODEL on every experiment file (paths or "
+                                   "quoted globs) as tasks of a Dask cluster: a LocalCluster started "
+                                   "here (--workers processes) or the scheduler at --scheduler.  "
+                                   "Writes DIR/<specimen>/ per file and DIR/summary.csv and "
+                                   "summary.png; a batch started again skips finished specimens.")
+    p.add_argument("files", nargs="+", metavar="FILES", help="experiment files or glob patterns")
+    p.add_argument("--model", required=True, type=Path, metavar="MODEL.toml")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR")
+    p.add_argument("--free", default=None, metavar="NAMES", help="comma-separated parameters to fit")
+    p.add_argument("--noise", default=None, metavar="SIGMA",
+                   help='noise sigma of the observable for every specimen, e.g. "0.005 N"')
+    _mesh_args(p)
+    p.add_argument("--max-stages", type=int, default=4, metavar="N", help="most moves to take (4)")
+    p.add_argument("--no-held-out", action="store_true", help="skip the gate's leave-one-run-out check")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    where.add_argument("--serial", action="store_true", help="no Dask: one specimen after the other here")
+    p.add_argument("--workers", type=_workers, default=2, metavar="N",
+                   help="worker processes of the LocalCluster started here (default 2)")
+    p.add_argument("--quiet", action="store_true", help="print only the summary")
+    p.set_defaults(func=cmd_batch)
+
+
+def cmd_batch(args) -> int:
+    from .batch import Settings, expand, run_batch
+    from .executor import DaskExecutor, SerialExecutor
+    files = expand(args.files)
+    if not args.model.is_file():
+        from .errors import InputError
+        raise InputError("the model file does not exist", file=str(args.model), where="--model",
+                         fix="give an existing MODEL.toml")
+    free = tuple(n.strip() for n in args.free.split(",") if n.strip()) if args.free else None
+    settings = Settings(order=args.order, layers=args.layers, maxh=args.maxh, rtol=args.rtol,
+                        max_stages=args.max_stages, cross_validate=not args.no_held_out, free=free,
+                        noise=args.noise)
+    executor = SerialExecutor() if args.serial else DaskExecutor(args.scheduler, args.workers)
+    log = _log(args)
+    if log:
+        log(f"batch: {len(files)} specimens on {executor.kind}"
+            + (f" ({executor.workers} workers)" if executor.kind != "serial" else ""))
+    with executor:
+        rows = run_batch(files, args.model, args.out, executor=executor, settings=settings, log=log)
+    failed = [r for r in rows if r["status"] == "failed"]
+    for r in rows:
+        print(f"{r['specimen']:<24} {r['status']:<12} {r.get('verdict', '') or '':<16} "
+              f"{r.get('effects', '') or r.get('error', '')}")
+    print(f"ngcart: wrote {len(rows)} specimen folders, summary.csv and summary.png to {args.out}"
+          + (f"; {len(failed)} failed" if failed else ""))
+    return 0 if not failed else 1
+
+
 # ----------------------------------------------------------------------------- synth
 
 
@@ -203,4 +267,4 @@ def cmd_demo(args) -> int:
     return 0
 
 
-COMMANDS = (_add_fit, _add_diagnose, _add_improve, _add_synth, _add_demo)
+COMMANDS = (_add_fit, _add_diagnose, _add_improve, _add_batch, _add_synth, _add_demo)

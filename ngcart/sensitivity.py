@@ -42,13 +42,16 @@ class ForwardBank:
 
     Forms are built once per structure; fits and sensitivities only change parameter values.
     :meth:`subset` gives a bank over some of the runs whose forward models share the parent's
-    problems (no new meshes or forms), e.g. for leave-one-run-out fits.
+    problems (no new meshes or forms), e.g. for leave-one-run-out fits.  ``executor`` (see
+    :mod:`ngcart.executor`): the runs of every forward model are solved as its tasks, in worker
+    processes that keep their own forward models (identical results).
     """
 
     def __init__(self, experiment, options: MeshOptions = MeshOptions(), *, rtol: float = 1e-4,
-                 newton_tol: float = 1e-10, jit: bool = False):
+                 newton_tol: float = 1e-10, jit: bool = False, executor=None):
         self.experiment, self.options = experiment, options
         self.rtol, self.newton_tol, self.jit = rtol, newton_tol, jit
+        self.executor = executor
         self._models: dict = {}
         self._parent: ForwardBank | None = None
         self._indices: tuple = ()
@@ -61,7 +64,7 @@ class ForwardBank:
             else:
                 model = Biphasic(kinematics, tuple(effects), options=options)
                 fm = ForwardModel(self.experiment, model, self.options, rtol=self.rtol,
-                                  newton_tol=self.newton_tol, jit=self.jit)
+                                  newton_tol=self.newton_tol, jit=self.jit, executor=self.executor)
             self._models[key] = fm
         return self._models[key]
 
@@ -72,7 +75,7 @@ class ForwardBank:
         import dataclasses
         runs = tuple(root.experiment.runs[i] for i in indices)
         sub = ForwardBank(dataclasses.replace(root.experiment, runs=runs), root.options, rtol=root.rtol,
-                          newton_tol=root.newton_tol, jit=root.jit)
+                          newton_tol=root.newton_tol, jit=root.jit, executor=root.executor)
         sub._parent, sub._indices = root, indices
         return sub
 

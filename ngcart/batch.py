@@ -89,7 +89,7 @@ def improve_specimen(task) -> dict:
     """Executor task: the loop on one specimen (module doc); returns its summary row."""
     name, experiment, model, out, settings = task
     out = Path(out)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = {"specimen": name, "file": str(experiment)}
     try:
         marker = _marker_settings(Path(experiment), Path(model), settings)
@@ -114,10 +114,12 @@ def improve_specimen(task) -> dict:
         imp = improve(exp, spec, free=settings.free, bank=bank, max_stages=settings.max_stages,
                       cross_validate=settings.cross_validate, fit_kw=fit_kw)
         imp.write(out)
-        row.update(summary_row(imp), status="done", wall_time_s=round(time.perf_counter() - t0, 3))
+        row.update(summary_row(imp), status="done", wall_time_s=round(time.perf_counter() - t0, 3),
+                   cpu_time_s=round(time.process_time() - c0, 3))
         write_json(out / DONE, {"settings": marker, "row": row})
     except NgcartError as e:
-        row.update(status="failed", error=str(e), wall_time_s=round(time.perf_counter() - t0, 3))
+        row.update(status="failed", error=str(e), wall_time_s=round(time.perf_counter() - t0, 3),
+                   cpu_time_s=round(time.process_time() - c0, 3))
     return row
 
 
@@ -135,7 +137,7 @@ def summary_row(imp) -> dict:
 
 
 BASE_COLUMNS = ("specimen", "status", "verdict", "effects", "moves", "rms_over_noise",
-                "held_out_rms_over_noise", "wall_time_s", "file", "error")
+                "held_out_rms_over_noise", "wall_time_s", "cpu_time_s", "file", "error")
 
 
 def summary_csv(rows) -> str:

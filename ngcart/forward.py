@@ -50,8 +50,8 @@ class ForwardModel:
                  rtol: float = 1e-4, newton_tol: float = 1e-10, jit: bool = False, executor=None):
         self.experiment, self.model, self.options = experiment, model, options
         self.rtol, self.newton_tol = rtol, newton_tol
-        self.problem = build_problem(experiment.specimen, experiment.test, model, options, jit=jit,
-                                     runs=experiment.runs)
+        self.jit = jit
+        self._problem = None             # built on first use (not at all when workers solve the runs)
         self.control = experiment.test.control
         self.observable = "force" if self.control == "displacement" else "displacement"
         self.grids = [None] * len(experiment.runs)
@@ -63,6 +63,15 @@ class ForwardModel:
                                        dict(model.options or {}), options, rtol, newton_tol, jit),
                             range(len(experiment.runs)))
 
+    @property
+    def problem(self):
+        """The discrete problem (mesh, spaces, forms) of the experiment, built on first use."""
+        if self._problem is None:
+            e = self.experiment
+            self._problem = build_problem(e.specimen, e.test, self.model, self.options, jit=self.jit,
+                                          runs=e.runs)
+        return self._problem
+
     def subset(self, indices) -> "ForwardModel":
         """A forward model of the runs ``indices`` that shares this one's problem, model and
         tangent forms (so no mesh or form is built again); its time grids start from this one's."""
@@ -70,14 +79,15 @@ class ForwardModel:
         view = ForwardModel.__new__(ForwardModel)
         view.experiment = dataclasses.replace(self.experiment,
                                               runs=tuple(self.experiment.runs[i] for i in indices))
-        view.model, view.options, view.problem = self.model, self.options, self.problem
+        view.model, view.options, view.jit = self.model, self.options, self.jit
+        view._problem = self.problem if self.remote is None else self._problem
         view.rtol, view.newton_tol = self.rtol, self.newton_tol
         view.control, view.observable = self.control, self.observable
         view.grids = [None if self.grids[i] is None else self.grids[i].copy() for i in indices]
         view.trajectories = [None] * len(indices)
         view.evaluations = 0
         view._tangents = self._tangents
-        view.remote = None if self.remote is None or len(indices) < 2 else self.remote.subset(indices)
+        view.remote = None if self.remote is None else self.remote.subset(indices)
         return view
 
     # -- data ------------------------------------------------------------------------------
@@ -155,7 +165,8 @@ class ForwardModel:
 
     def tangent_supported(self) -> bool:
         from .solver.tangent import supported
-        return supported(self.model, self.problem.fc)
+        # effects without residual hooks need no built problem to answer
+        return supported(self.model) or supported(self.model, self.problem.fc)
 
     def tangent_jacobian(self, values: dict, names, *, adapt: bool = True):
         """(prediction, [d prediction_i / d value]) by tangent-linear sensitivities.

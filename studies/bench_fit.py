@@ -9,9 +9,16 @@ rtol 3e-4) unless --quick (order 1, 6 layers, rtol 1e-3).
             registered effect it lacks, in each form the loop may add it in)
   held out  leave-one-run-out of the 3-parameter fit (3 warm-started fits on two runs each, and
             the prediction of the third): the cost the identifiability gate adds per move
-Targets: the fit under 60 s, diagnose under 2x the fit.
+  multilevel the 3-parameter fit on a coarse model (order 1, 6 layers, rtol 1e-3) from the same
+            start, then on the bench's resolution from the coarse optimum (ngcart.multilevel):
+            time, evaluations, and the gap to the direct fit in standard errors
+  parallel  the same fit, diagnose and held-out check with the runs solved by --workers worker
+            processes (ngcart.executor.ProcessExecutor; each keeps its forward models), against
+            the serial figures, with a check that the results are identical
+Targets (issue 17): the fit under 30 s, diagnose under 0.5x the fit.  The machine is shared:
+wall times are noisy, so the CPU time (this process plus its workers) is printed too.
 
-    python studies/bench_fit.py [--quick]
+    python studies/bench_fit.py [--quick] [--workers 2]
 """
 from __future__ import annotations
 
@@ -19,20 +26,29 @@ import argparse
 import os
 import time
 
+import numpy as np
+
 import ngcart.effects  # noqa: F401
 from ngcart.crossval import leave_one_run_out
 from ngcart.diagnosis import diagnose
+from ngcart.executor import ProcessExecutor
 from ngcart.fitting import fit
 from ngcart.hidden import HiddenCase, base_spec, experiment, synthetic
 from ngcart.model import catalog
 from ngcart.modelfile import ModelSpec
+from ngcart.multilevel import multilevel_fit
 from ngcart.sensitivity import ForwardBank
 from ngcart.setups import MeshOptions
+
+#: the coarse level of the multilevel fit (measured: order 1, 6 layers saves more CPU but its
+#: optimum lies 7 stderr off the fine one; this one agrees within 0.2 stderr)
+COARSE, COARSE_RTOL = MeshOptions(order=2, layers=6), 1e-3
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes of the parallel pass (1: none)")
     args = ap.parse_args()
     options = MeshOptions(order=1, layers=6) if args.quick else MeshOptions(order=2, layers=12)
     rtol = 1e-3 if args.quick else 3e-4
@@ -46,31 +62,92 @@ def main():
     values = {n: p.default for n, p in catalog(("strain_permeability",)).items()}
     values.update(E=0.4, k0=0.03, M=2.0)
     spec = ModelSpec("small", ("strain_permeability",), values, ("E", "k0", "M"))
-    bank = ForwardBank(data, options, rtol=rtol)
-    t0 = time.perf_counter()
-    res = fit(data, spec, bank=bank)
-    t_fit = time.perf_counter() - t0
-    steps = [tr.stats["steps"] for tr in bank.get("small", ("strain_permeability",)).trajectories]
-    print(f"fit (3 runs, E k0 M): {t_fit:.1f} s, {res.nfev} evaluations, {res.sensitivity}, steps per run "
-          f"{steps}, rms/noise {res.rms_over_noise:.3f}, M = {res.values['M']:.3f} +/- {res.stderr['M']:.3f}")
+    serial = loop(data, case, spec, ForwardBank(data, options, rtol=rtol), "serial")
+    best_fit = serial["t_fit"][0]
+    best_fit = min(best_fit, multilevel(data, spec, options, rtol, serial["fit"], None, "serial"))
+    if args.workers > 1:
+        with ProcessExecutor(args.workers) as ex:
+            par = loop(data, case, spec, ForwardBank(data, options, rtol=rtol, executor=ex),
+                       f"{args.workers} worker processes")
+            best_fit = min(best_fit, par["t_fit"][0],
+                           multilevel(data, spec, options, rtol, serial["fit"], ex,
+                                      f"{args.workers} worker processes"))
+        same = (serial["fit"].values == par["fit"].values and serial["fit"].stderr == par["fit"].stderr
+                and all(np.array_equal(a, b) for a, b in zip(serial["fit"].prediction, par["fit"].prediction))
+                and serial["held"].chi2 == par["held"].chi2 and serial["dx"].verdict == par["dx"].verdict)
+        print(f"parallel runs ({args.workers} workers) against serial: fit {par['t_fit'][0]:.1f} s vs "
+              f"{serial['t_fit'][0]:.1f} s wall (x{serial['t_fit'][0] / par['t_fit'][0]:.2f}), diagnose "
+              f"x{serial['t_dx'][0] / par['t_dx'][0]:.2f}, held-out x{serial['t_lo'][0] / par['t_lo'][0]:.2f}; "
+              f"results identical: {same}")
+        serial = par if par["t_dx"][0] < serial["t_dx"][0] else serial
+    t_dx = serial["t_dx"][0]
+    print(f"targets (best of the above): fit < 30 s: {'met' if best_fit < 30 else 'NOT met'} "
+          f"({best_fit:.1f} s); diagnose < 0.5 x fit: {'met' if t_dx < 0.5 * best_fit else 'NOT met'} "
+          f"({t_dx / best_fit:.2f} x)")
 
-    t0 = time.perf_counter()
+
+def multilevel(data, spec, options, rtol, direct, executor, label) -> float:
+    """The two-level fit (fresh banks: their set-up is counted); prints it, returns its wall time."""
+    clk = Clock()
+    coarse = ForwardBank(data, COARSE, rtol=COARSE_RTOL, executor=executor)
+    ml = multilevel_fit(data, spec, coarse=coarse, bank=ForwardBank(data, options, rtol=rtol, executor=executor))
+    wall, cpu = clk.read()
+    f = ml.fine
+    gap = max(abs(f.values[n] - direct.values[n]) / direct.stderr[n] for n in f.free)
+    print(f"[{label}] multilevel fit: {wall:.1f} s wall, {cpu:.1f} s CPU ({ml.coarse.nfev} coarse + "
+          f"{f.nfev} fine evaluations); {ml.summary()}; largest gap to the direct fit {gap:.3f} stderr; "
+          f"M = {f.values['M']:.3f} +/- {f.stderr['M']:.3f}")
+    return wall
+
+
+class Clock:
+    """Wall and CPU seconds since creation; CPU counts this process and its live children."""
+
+    def __init__(self):
+        self.w, self.c = time.perf_counter(), self.cpu()
+
+    @staticmethod
+    def cpu() -> float:
+        import psutil
+        me = psutil.Process()
+        total = sum(me.cpu_times()[:2])
+        for ch in me.children(recursive=True):
+            try:
+                total += sum(ch.cpu_times()[:2])
+            except psutil.Error:
+                pass
+        return total
+
+    def read(self) -> tuple[float, float]:
+        return time.perf_counter() - self.w, self.cpu() - self.c
+
+
+def loop(data, case, spec, bank, label) -> dict:
+    """The 3-parameter fit, the base fit, diagnose and leave-one-run-out with ``bank``; prints each."""
+    clk = Clock()
+    res = fit(data, spec, bank=bank)
+    t_fit = clk.read()
+    steps = [tr.stats["steps"] for tr in bank.get("small", ("strain_permeability",)).trajectories]
+    print(f"[{label}] fit (3 runs, E k0 M): {t_fit[0]:.1f} s wall, {t_fit[1]:.1f} s CPU, {res.nfev} "
+          f"evaluations, {res.sensitivity}, steps per run {steps}, rms/noise {res.rms_over_noise:.3f}, "
+          f"M = {res.values['M']:.3f} +/- {res.stderr['M']:.3f}, load average {os.getloadavg()[0]:.1f}")
+    clk = Clock()
     base = fit(data, base_spec(case), bank=bank)
-    t_base = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t_base = clk.read()
+    clk = Clock()
     dx = diagnose(base)
-    t_dx = time.perf_counter() - t0
-    print(f"base fit (3 runs, E k0): {t_base:.1f} s, {base.nfev} evaluations")
-    print(f"diagnose ({len(dx.candidates)} moves): {t_dx:.1f} s = {t_dx / t_fit:.2f} x the 3-parameter "
-          f"fit; best {dx.best.name} (p = {dx.best.p_value:.1e}), verdict {dx.verdict}")
-    t0 = time.perf_counter()
+    t_dx = clk.read()
+    print(f"[{label}] base fit (3 runs, E k0): {t_base[0]:.1f} s wall, {t_base[1]:.1f} s CPU, {base.nfev} evaluations")
+    print(f"[{label}] diagnose ({len(dx.candidates)} moves): {t_dx[0]:.1f} s wall, {t_dx[1]:.1f} s CPU = "
+          f"{t_dx[0] / t_fit[0]:.2f} x the 3-parameter fit; best {dx.best.name} (p = {dx.best.p_value:.1e}), "
+          f"verdict {dx.verdict}")
+    clk = Clock()
     held = leave_one_run_out(res)
-    t_lo = time.perf_counter() - t0
-    print(f"leave-one-run-out of the 3-parameter fit: {t_lo:.1f} s = {t_lo / t_fit:.2f} x the fit "
-          f"(held-out rms/noise {held.rms_over_noise:.3f}; per run "
+    t_lo = clk.read()
+    print(f"[{label}] leave-one-run-out of the 3-parameter fit: {t_lo[0]:.1f} s wall, {t_lo[1]:.1f} s CPU = "
+          f"{t_lo[0] / t_fit[0]:.2f} x the fit (held-out rms/noise {held.rms_over_noise:.3f}; per run "
           + ", ".join(f"{r['rms_over_noise']:.3f}" for r in held.runs) + ")")
-    print(f"targets: fit < 60 s: {'met' if t_fit < 60 else 'NOT met'}; diagnose < 2 x fit: "
-          f"{'met' if t_dx < 2 * t_fit else 'NOT met'}")
+    return {"fit": res, "dx": dx, "held": held, "t_fit": t_fit, "t_dx": t_dx, "t_lo": t_lo}
 
 
 if __name__ == "__main__":

@@ -60,9 +60,9 @@ def specimens(tmp_path_factory):
 
 
 def rows(path):
-    """The summary rows without the columns that may differ between runs (wall time)."""
+    """The summary rows without the columns that may differ between runs (times, status)."""
     with open(path) as f:
-        return [{k: v for k, v in r.items() if k not in ("wall_time_s", "status")}
+        return [{k: v for k, v in r.items() if k not in ("wall_time_s", "cpu_time_s", "status")}
                 for r in csv.DictReader(f)]
 
 

@@ -1,0 +1,33 @@
+"""Two-level fit: the coarse optimum is a warm start, the answer is the fine fit's own."""
+import pytest
+
+from ngcart.fitting import fit
+from ngcart.hidden import HiddenCase, base_spec, experiment, synthetic
+from ngcart.multilevel import multilevel_fit
+from ngcart.sensitivity import ForwardBank
+from ngcart.setups import MeshOptions
+
+FINE, FINE_RTOL = MeshOptions(order=1, layers=4), 2e-3
+
+
+@pytest.fixture(scope="module")
+def case_and_data():
+    case = HiddenCase("plug", experiment("confined-compression", (5.0, 40.0), hold=100.0), (),
+                      dict(E=0.5, k0=0.02), dict(E=0.35, k0=0.035), options=FINE, rtol=FINE_RTOL)
+    return case, synthetic(case)
+
+
+def test_multilevel_fit_reaches_the_direct_fit_with_fewer_fine_evaluations(case_and_data):
+    case, data = case_and_data
+    spec = base_spec(case)
+    direct = fit(data, spec, bank=ForwardBank(data, FINE, rtol=FINE_RTOL))
+    ml = multilevel_fit(data, spec, coarse=ForwardBank(data, MeshOptions(order=1, layers=2), rtol=5e-3),
+                        bank=ForwardBank(data, FINE, rtol=FINE_RTOL))
+    f = ml.fine
+    for n in ("E", "k0"):
+        # same optimum up to the optimiser's tolerance (xtol 1e-5 in log E, log k0), far below stderr
+        assert abs(f.values[n] - direct.values[n]) < 0.05 * direct.stderr[n]
+        assert ml.gap_over_stderr[n] == pytest.approx(abs(ml.coarse.values[n] - f.values[n]) / f.stderr[n])
+    assert f.nfev < direct.nfev
+    assert ml.agree == all(g <= ml.tolerance for g in ml.gap_over_stderr.values())
+    assert f.chi2 == pytest.approx(direct.chi2, rel=1e-4)

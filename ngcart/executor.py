@@ -126,10 +126,10 @@ class DaskExecutor(SerialExecutor):
         self.retries, self.address = retries, address
         self._cluster = None
         if address is None:
-            os.environ.update(_SINGLE_THREAD)      # inherited by the worker processes
             import logging
             self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                         dashboard_address=None, silence_logs=logging.CRITICAL)
+                                         dashboard_address=None, silence_logs=logging.CRITICAL,
+                                         env=dict(_SINGLE_THREAD))   # also for restarted workers
             self.client = Client(self._cluster)
         else:
             try:

@@ -219,7 +219,10 @@ def run_batch(files, model, out, *, executor, settings: Settings = Settings(), l
     rows = [None] * len(tasks)
     todo = []
     for i, (n, f, _, folder, _) in enumerate(tasks):        # finished before: not submitted again
-        done = read_cached(Path(folder) / DONE, _marker_settings(Path(f), Path(model), settings))
+        try:
+            done = read_cached(Path(folder) / DONE, _marker_settings(Path(f), Path(model), settings))
+        except NgcartError:                # bad input: the task reports it in the specimen's row
+            done = None
         if done is not None:
             rows[i] = dict(done["row"], status="done before")
         else:

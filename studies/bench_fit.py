@@ -7,6 +7,7 @@ rtol 3e-4) unless --quick (order 1, 6 layers, rtol 1e-3).
   fit       E, k0, M of the true structure from a start 20-50 % off (tangent-linear sensitivities)
   diagnose  the base-model fit (E, k0) scored against every move it admits (adding each
             registered effect it lacks, in each form the loop may add it in)
+  again     the same fit once more on the same forward models (what a refit in the loop costs)
   held out  leave-one-run-out of the 3-parameter fit (3 warm-started fits on two runs each, and
             the prediction of the third): the cost the identifiability gate adds per move
   multilevel the 3-parameter fit on a coarse model (order 1, 6 layers, rtol 1e-3) from the same
@@ -63,20 +64,21 @@ def main():
     values.update(E=0.4, k0=0.03, M=2.0)
     spec = ModelSpec("small", ("strain_permeability",), values, ("E", "k0", "M"))
     serial = loop(data, case, spec, ForwardBank(data, options, rtol=rtol), "serial")
-    best_fit = serial["t_fit"][0]
+    best_fit = min(serial["t_fit"][0], serial["t_again"][0])
     best_fit = min(best_fit, multilevel(data, spec, options, rtol, serial["fit"], None, "serial"))
     if args.workers > 1:
         with ProcessExecutor(args.workers) as ex:
             par = loop(data, case, spec, ForwardBank(data, options, rtol=rtol, executor=ex),
                        f"{args.workers} worker processes")
-            best_fit = min(best_fit, par["t_fit"][0],
+            best_fit = min(best_fit, par["t_fit"][0], par["t_again"][0],
                            multilevel(data, spec, options, rtol, serial["fit"], ex,
                                       f"{args.workers} worker processes"))
         same = (serial["fit"].values == par["fit"].values and serial["fit"].stderr == par["fit"].stderr
                 and all(np.array_equal(a, b) for a, b in zip(serial["fit"].prediction, par["fit"].prediction))
                 and serial["held"].chi2 == par["held"].chi2 and serial["dx"].verdict == par["dx"].verdict)
         print(f"parallel runs ({args.workers} workers) against serial: fit {par['t_fit'][0]:.1f} s vs "
-              f"{serial['t_fit'][0]:.1f} s wall (x{serial['t_fit'][0] / par['t_fit'][0]:.2f}), diagnose "
+              f"{serial['t_fit'][0]:.1f} s wall (x{serial['t_fit'][0] / par['t_fit'][0]:.2f}), again "
+              f"x{serial['t_again'][0] / par['t_again'][0]:.2f}, diagnose "
               f"x{serial['t_dx'][0] / par['t_dx'][0]:.2f}, held-out x{serial['t_lo'][0] / par['t_lo'][0]:.2f}; "
               f"results identical: {same}")
         serial = par if par["t_dx"][0] < serial["t_dx"][0] else serial
@@ -132,6 +134,11 @@ def loop(data, case, spec, bank, label) -> dict:
           f"evaluations, {res.sensitivity}, steps per run {steps}, rms/noise {res.rms_over_noise:.3f}, "
           f"M = {res.values['M']:.3f} +/- {res.stderr['M']:.3f}, load average {os.getloadavg()[0]:.1f}")
     clk = Clock()
+    again = fit(data, spec, bank=bank)
+    t_again = clk.read()
+    print(f"[{label}] the same fit again (forward models built, workers started): {t_again[0]:.1f} s wall, "
+          f"{t_again[1]:.1f} s CPU, {again.nfev} evaluations")
+    clk = Clock()
     base = fit(data, base_spec(case), bank=bank)
     t_base = clk.read()
     clk = Clock()
@@ -147,7 +154,7 @@ def loop(data, case, spec, bank, label) -> dict:
     print(f"[{label}] leave-one-run-out of the 3-parameter fit: {t_lo[0]:.1f} s wall, {t_lo[1]:.1f} s CPU = "
           f"{t_lo[0] / t_fit[0]:.2f} x the fit (held-out rms/noise {held.rms_over_noise:.3f}; per run "
           + ", ".join(f"{r['rms_over_noise']:.3f}" for r in held.runs) + ")")
-    return {"fit": res, "dx": dx, "held": held, "t_fit": t_fit, "t_dx": t_dx, "t_lo": t_lo}
+    return {"fit": res, "dx": dx, "held": held, "t_fit": t_fit, "t_dx": t_dx, "t_lo": t_lo, "t_again": t_again}
 
 
 if __name__ == "__main__":

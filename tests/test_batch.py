@@ -141,3 +141,17 @@ def test_bad_batch_input_gives_one_clear_line(specimens, capsys, argv, message):
     code = main(["batch", *argv, "--model", str(specimens / "base.toml"), "--out", str(specimens / "x")])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith(message) and err.count("\n") == 1 and "Fix:" in err
+
+
+def test_a_bad_specimen_fails_in_its_row_not_the_batch(specimens, tmp_path, capsys):
+    bad = tmp_path / "broken" / "experiment.toml"
+    bad.parent.mkdir()
+    bad.write_text('name = "broken"\n[specimen]\ngeometry = "cube"\n')
+    code = main(["batch", str(bad), "--model", str(specimens / "base.toml"), "--out", str(tmp_path / "out"),
+                 "--serial", "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 1 and "broken" in out and "failed" in out
+    with open(tmp_path / "out" / "summary.csv") as f:
+        (row,) = list(csv.DictReader(f))
+    assert row["status"] == "failed" and "experiment.toml" in row["error"] and "Fix:" in row["error"]
+    assert not (tmp_path / "out" / "broken" / "done.json").exists()

@@ -10,7 +10,8 @@ rtol 3e-4) unless --quick (order 1, 6 layers, rtol 1e-3).
   again     the same fit once more on the same forward models (what a refit in the loop costs)
   held out  leave-one-run-out of the 3-parameter fit (3 warm-started fits on two runs each, and
             the prediction of the third): the cost the identifiability gate adds per move
-  multilevel the 3-parameter fit on a coarse model (order 1, 6 layers, rtol 1e-3) from the same
+  multilevel the 3-parameter fit on a coarse model (order 2, 6 layers, rtol 1e-3; with --quick
+            order 1, 3 layers, rtol 3e-3) from the same
             start, then on the bench's resolution from the coarse optimum (ngcart.multilevel):
             time, evaluations, and the gap to the direct fit in standard errors
   parallel  the same fit, diagnose and held-out check with the runs solved by --workers worker
@@ -44,6 +45,8 @@ from ngcart.setups import MeshOptions
 #: the coarse level of the multilevel fit (measured: order 1, 6 layers saves more CPU but its
 #: optimum lies 7 stderr off the fine one; this one agrees within 0.2 stderr)
 COARSE, COARSE_RTOL = MeshOptions(order=2, layers=6), 1e-3
+#: with --quick (whose fine level is order 1, 6 layers)
+COARSE_QUICK = MeshOptions(order=1, layers=3), 3e-3
 
 
 def main():
@@ -65,13 +68,14 @@ def main():
     spec = ModelSpec("small", ("strain_permeability",), values, ("E", "k0", "M"))
     serial = loop(data, case, spec, ForwardBank(data, options, rtol=rtol), "serial")
     best_fit = min(serial["t_fit"][0], serial["t_again"][0])
-    best_fit = min(best_fit, multilevel(data, spec, options, rtol, serial["fit"], None, "serial"))
+    coarse = COARSE_QUICK if args.quick else (COARSE, COARSE_RTOL)
+    best_fit = min(best_fit, multilevel(data, spec, options, rtol, coarse, serial["fit"], None, "serial"))
     if args.workers > 1:
         with ProcessExecutor(args.workers) as ex:
             par = loop(data, case, spec, ForwardBank(data, options, rtol=rtol, executor=ex),
                        f"{args.workers} worker processes")
             best_fit = min(best_fit, par["t_fit"][0], par["t_again"][0],
-                           multilevel(data, spec, options, rtol, serial["fit"], ex,
+                           multilevel(data, spec, options, rtol, coarse, serial["fit"], ex,
                                       f"{args.workers} worker processes"))
         same = (serial["fit"].values == par["fit"].values and serial["fit"].stderr == par["fit"].stderr
                 and all(np.array_equal(a, b) for a, b in zip(serial["fit"].prediction, par["fit"].prediction))
@@ -88,10 +92,11 @@ def main():
           f"({t_dx / best_fit:.2f} x)")
 
 
-def multilevel(data, spec, options, rtol, direct, executor, label) -> float:
-    """The two-level fit (fresh banks: their set-up is counted); prints it, returns its wall time."""
+def multilevel(data, spec, options, rtol, coarse, direct, executor, label) -> float:
+    """The two-level fit from the level ``coarse`` = (mesh options, rtol), on fresh banks (their
+    set-up is counted); prints it, returns its wall time."""
     clk = Clock()
-    coarse = ForwardBank(data, COARSE, rtol=COARSE_RTOL, executor=executor)
+    coarse = ForwardBank(data, coarse[0], rtol=coarse[1], executor=executor)
     ml = multilevel_fit(data, spec, coarse=coarse, bank=ForwardBank(data, options, rtol=rtol, executor=executor))
     wall, cpu = clk.read()
     f = ml.fine

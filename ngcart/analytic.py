@@ -581,3 +581,34 @@ def fibril_unconfined_axisymmetric_ramp(t, eps0, t0, a, E, nu, k, Ef):
     integral of each exponential, as in :func:`unconfined_axisymmetric_ramp`).
     """
     return _axi_ramp(t, eps0, t0, a, k, _axi_modes(*_fibril_stiffness(E, nu, Ef)))
+
+
+# ----------------------------------------------------------------------------------------------
+# osmotic swelling (ngcart.effects.osmotic): equilibria of the base solid plus pi(J)
+# ----------------------------------------------------------------------------------------------
+def free_swelling_J(E, nu, pressure, *, finite=True, bracket=(0.3, 20.0)):
+    """J of the free-swelling equilibrium of an unconstrained specimen: isotropic stretch s,
+    J = s^3, where the solid's stress balances the swelling pressure (p = 0 at equilibrium):
+
+        finite (neo-Hookean):  (mu (J^(2/3) - 1) + lam ln J)/J = pi(J)
+        small:                 (lam + 2 mu/3) (J - 1) = pi(J),     J = 1 + tr eps.
+
+    ``pressure``: the callable pi(J) (MPa), e.g. ``ngcart.effects.osmotic.donnan_pressure``."""
+    mu, lam, _ = lame(E, nu)
+    if finite:
+        def f(J):
+            return (mu * (J ** (2 / 3) - 1) + lam * math.log(J)) / J - float(pressure(J))
+    else:
+        def f(J):
+            return (lam + 2 * mu / 3) * (J - 1) - float(pressure(J))
+    return brentq(f, *bracket, xtol=1e-15, rtol=1e-15)
+
+
+def confined_osmotic_stress(strain, E, nu, pressure, *, finite=True):
+    """Equilibrium platen stress (compressive, MPa) of confined compression with a swelling
+    pressure: pi(J) - sigma_e,zz(J), J = 1 - strain (the compressive axial strain), where
+    sigma_e,zz = (mu (J^2 - 1) + lam ln J)/J (neo-Hookean, uniaxial stretch J) or H_A (J - 1)."""
+    mu, lam, _ = lame(E, nu)
+    J = 1.0 - np.asarray(strain, float)
+    se = (mu * (J ** 2 - 1) + lam * np.log(J)) / J if finite else (lam + 2 * mu) * (J - 1)
+    return _out(np.asarray(pressure(J), float) - se)

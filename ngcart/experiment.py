@@ -26,7 +26,9 @@ CONTROLS = ("displacement", "force")
 #: Specimen.extra entries: key -> (dimension, test kinds that need it)
 EXTRA = {"indenter_radius": ("length", ("indentation",))}
 TOP_KEYS = ("name", "noise", "specimen", "test", "runs")
-RUN_KEYS = ("name", "data", "program", "slide")
+RUN_KEYS = ("name", "data", "program", "slide", "bath_concentration")
+#: experiment conditions a run may set for itself (overriding [test]): key -> dimension
+RUN_CONDITIONS = {"bath_concentration": "concentration"}
 #: optional [test] entries: key -> (dimension, test kinds that use it, default)
 #: [test] options: key -> (dimension, or a tuple of allowed strings; test kinds; default)
 #: seepage: c_s of the free-draining surfaces (mm^3/(N s)); contact: the indenter's contact
@@ -34,10 +36,14 @@ RUN_KEYS = ("name", "data", "program", "slide")
 #: beta in c = beta E / h_c (the penalty of "penalty", the active-set parameter of "lagrange");
 #: None: the method's own default (ngcart.solver.indentation.PENALTY_FACTOR: 100 and 1);
 #: drainage: "seepage" (Q.n = c_s p on the free surfaces) or "drained" (p = 0 there; no seepage)
+#: bath_concentration: salt concentration c* of the bath (mol/L; the osmotic effect's condition,
+#: default 0.15 M); a run may give its own
 TEST_OPTIONS = {"seepage": ("seepage", ("indentation",), 1.0),
                 "drainage": (("seepage", "drained"), ("indentation",), "seepage"),
                 "contact": (("lagrange", "penalty"), ("indentation",), "lagrange"),
-                "penalty_factor": ("dimensionless", ("indentation",), None)}
+                "penalty_factor": ("dimensionless", ("indentation",), None),
+                "bath_concentration": ("concentration", ("confined-compression",
+                                                         "unconfined-compression"), None)}
 #: a measured force drive is simplified to within max(1e-3 x peak, NOISE_TOLERANCE x noise)
 NOISE_TOLERANCE = 5.0
 
@@ -108,6 +114,8 @@ class Run:
     from_program: bool = False
     #: indentation: the horizontal path of the indenter centre (ngcart.slide.SlidePath) or None
     slide: object = None
+    #: the run's own experiment conditions (internal units), e.g. bath_concentration
+    conditions: dict = field(default_factory=dict, hash=False)
 
 
 @dataclass(frozen=True)
@@ -295,12 +303,23 @@ def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
                              where=f"{label} slide", fix="remove slide")
         from .slide import parse_slide
         slide = parse_slide(table["slide"], file=file, where=f"{label} slide")
+    conditions = {}
+    for key, dim in RUN_CONDITIONS.items():
+        if key in table:
+            if test.kind not in TEST_OPTIONS[key][1]:
+                raise InputError(f"{key} is only used for {' or '.join(TEST_OPTIONS[key][1])}, not "
+                                 f"{test.kind}", file=file, where=f"{label} {key}", fix=f"remove {key}")
+            v = to_internal(table[key], dim, file=file, where=f"{label} {key}")
+            if v < 0:
+                raise InputError(f"{key} = {table[key]!r} is negative", file=file,
+                                 where=f"{label} {key}", fix="give a concentration >= 0")
+            conditions[key] = v
     program = None
     if "program" in table:
         program = from_program(table["program"], quantity, file=file, where=f"{label} program")
         _check_drive(program, quantity, specimen, file=file, where=f"{label} program")
         if "data" not in table:
-            return Run(name, program, slide=slide)
+            return Run(name, program, slide=slide, conditions=conditions)
     if not isinstance(table["data"], str):
         raise InputError(f"data = {table['data']!r} is not a file name", file=file, where=f"{label} data",
                          fix='write data = "ramp_2s.csv"')
@@ -316,10 +335,11 @@ def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
     if program is not None:
         _check_agreement(program, data.time, drive, tol, test.control, specimen, name=name, file=file,
                          where=label, csv=table["data"])
-        return Run(name, program, data, csv_path, from_program=True, slide=slide)
+        return Run(name, program, data, csv_path, from_program=True, slide=slide,
+                   conditions=conditions)
     history = from_samples(data.time, drive, tolerance=tol, file=str(csv_path), name=test.control)
     _check_drive(history, quantity, specimen, file=str(csv_path), where=f"{test.control} column")
-    return Run(name, history, data, csv_path, slide=slide)
+    return Run(name, history, data, csv_path, slide=slide, conditions=conditions)
 
 
 #: a measured drive may depart from its program by this fraction of the program's peak
@@ -402,6 +422,8 @@ def write_experiment(exp: Experiment, path) -> Path:
         entry = {"name": run.name}
         if run.slide is not None:
             entry["slide"] = run.slide.to_program()
+        for key, v in run.conditions.items():
+            entry[key] = format_quantity(v, RUN_CONDITIONS[key])
         if run.from_program or run.data is None:
             entry["program"] = run.history.to_program(exp.drive_quantity)
         if run.data is not None:

@@ -42,6 +42,9 @@ class Biphasic:
         self.effects: tuple[Effect, ...] = instances(effects, options)
         self.catalog: dict[str, Param] = catalog(self.effects)
         self.P = {name: ngs.Parameter(prm.default) for name, prm in self.catalog.items()}
+        #: experiment conditions the effects read (Effect.conditions): name -> (dimension, default)
+        self.condition_specs = {n: spec[:2] for e in self.effects for n, spec in e.conditions.items()}
+        self.conditions = {n: ngs.Parameter(d) for n, (_, d) in self.condition_specs.items()}
         self.set(**values)
 
     # -- parameters -------------------------------------------------------------------------
@@ -55,6 +58,18 @@ class Biphasic:
                                  fix=(f"did you mean '{close[0]}'? " if close else "")
                                  + "known: " + ", ".join(self.catalog))
             self.P[name].Set(self.catalog[name].check(v))
+        return self
+
+    def set_conditions(self, conditions: dict | None = None):
+        """Set the experiment conditions (internal units) the effects declare; a condition not in
+        ``conditions`` takes its default.  Conditions no effect of this model reads are ignored."""
+        conditions = conditions or {}
+        for name, (_, default) in self.condition_specs.items():
+            v = float(conditions.get(name, default))
+            if not v >= 0:
+                raise InputError(f"condition {name} = {v} is negative", where=f"[test] {name}",
+                                 fix=f"give {name} >= 0")
+            self.conditions[name].Set(v)
         return self
 
     @property
@@ -91,7 +106,8 @@ class Biphasic:
 
     # -- constitutive terms -----------------------------------------------------------------
     def context(self, *, depth, axisymmetric: bool) -> ModelContext:
-        return ModelContext(P=self.P, depth=depth, axisymmetric=axisymmetric, finite=self.finite)
+        return ModelContext(P=self.P, depth=depth, axisymmetric=axisymmetric, finite=self.finite,
+                            conditions=self.conditions)
 
     def modulus(self, ctx: ModelContext):
         E = self.P["E"]

@@ -20,7 +20,10 @@ A move changes the model structure and frees parameters; each is scored by the s
 
 Sensitivities of the prediction to the tested parameters come from finite differences on the
 fit's frozen time grids with a forward model of the moved structure (built once per structure
-in the fit's ForwardBank).
+in the fit's ForwardBank).  A parameter whose prediction leaves its null only quadratically
+(``Param.null_order`` 2, e.g. the Donnan pressure ~ c_F0^2) is tested in q = (value - null)^2,
+one-sided, with the second-order difference (f(null + h) - f(null))/h^2; its linearised
+estimate is null + sqrt(q).
 
 A nuisance that the data cannot determine while the tested parameters sit at their nulls (a
 relaxation time while its branch is off: Davies' problem) is not held at one guess: the test is
@@ -88,9 +91,10 @@ class Move:
 
 
 def _sides(params, null: dict) -> tuple:
-    """+1 where the null sits on the lower bound (only larger values are feasible), -1 upper, 0."""
-    return tuple(1 if null[n] <= params[n].bounds[0] else -1 if null[n] >= params[n].bounds[1] else 0
-                 for n in null)
+    """+1 where the null sits on the lower bound (only larger values are feasible), -1 upper, 0;
+    +1 for a parameter tested in (value - null)^2 (``null_order`` 2)."""
+    return tuple(1 if params[n].null_order == 2 or null[n] <= params[n].bounds[0]
+                 else -1 if null[n] >= params[n].bounds[1] else 0 for n in null)
 
 
 def _options_with_form(options: dict, effect: str, form: str | None) -> dict:
@@ -320,6 +324,29 @@ def score(fit, move: Move, *, check_null: bool = False, log=None) -> Candidate:
     return best
 
 
+#: step of the second-order difference of a parameter with null_order 2, relative to its default
+QUADRATIC_STEP = 0.1
+
+
+def params_of(move: Move) -> dict:
+    return catalog(move.effects, move.options)
+
+
+def _quadratic_column(fm, values, name, prm, base, jac, j):
+    """Column j of ``jac`` for a parameter whose prediction leaves the null only quadratically
+    (``Param.null_order`` 2): the derivative with respect to q = (value - null)^2,
+    (f(null + h) - f(null))/h^2 (error O(h)), h = QUADRATIC_STEP |default| toward the feasible
+    side.  The score test is then the one-sided test of q = 0 (its scale does not matter)."""
+    h = QUADRATIC_STEP * (abs(prm.default) or 1.0)
+    null = values[name]
+    if null + h > prm.bounds[1]:
+        h = -h
+    pert = fm.predict(dict(values, **{name: null + h}), adapt=False)
+    fm.model.set(**values)
+    for i, (p, b) in enumerate(zip(pert, base)):
+        jac[i][:, j] = (p - b) / (h * h)
+
+
 def _score_at(fit, move: Move, *, check_null: bool = False, log=None) -> Candidate:
     """The score test of ``move`` with its nuisances at ``move.start``."""
     runs = [len(t) for t in fit.times]
@@ -349,6 +376,10 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None) -> Candida
             base = fm.predict(values, adapt=False) if check_null else fit.prediction
             _, jac = fd_jacobian(fm, values, space, base=base, log=log)
             dv = space.dvalue_dtheta(values)
+            for j, name in enumerate(move.tested):
+                if params[name].null_order == 2:
+                    _quadratic_column(fm, values, name, params[name], base, jac, j)
+                    dv[j] = 1.0
     except SolverError as e:
         if log:
             log(f"move {move.name}: {e}")
@@ -365,7 +396,9 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None) -> Candida
     split = np.cumsum(runs)[:-1]
     sig = np.split(st.signature * fit.noise, split)
     sig_free = np.split(Jp @ coef_free * fit.noise, split)
-    estimate = {name: move.null[name] + float(d * dv[j])
+    quadratic = {n for n in move.tested if not move.blend and params_of(move)[n].null_order == 2}
+    estimate = {name: move.null[name] + (math.sqrt(max(float(d), 0.0)) if name in quadratic
+                                         else float(d * dv[j]))
                 for j, (name, d) in enumerate(zip(move.tested, st.delta))}
     # the fitted parameters' linearised response to the move: d theta = J+ (r - Jpsi delta)
     dtheta = np.zeros(len(fit.free))

@@ -19,6 +19,8 @@ INTERNAL_UNITS = {
     "permeability": "mm^4/(N*s)",
     "seepage": "mm^3/(N*s)",
     "speed": "mm/s",
+    "concentration": "mol/L",
+    "temperature": "K",
     "dimensionless": "",
 }
 
@@ -42,6 +44,9 @@ class Param:
     label: a few words saying what releasing the parameter adds ("second relaxation branch").
     scan: values at which the loop's score test tries a parameter that has no null and cannot be
       told from the data while its effect is off (e.g. a relaxation time): the sup-score test.
+    null_order: 1 when the prediction leaves the null linearly; 2 when only quadratically (its
+      first derivative at the null is zero, e.g. the Donnan pressure ~ c_F0^2): the loop's score
+      test is then taken in (value - null)^2 (ngcart.moves).
     """
 
     name: str
@@ -56,6 +61,7 @@ class Param:
     order: int = 0
     label: str = ""
     scan: tuple = ()
+    null_order: int = 1
 
     ROLES = ("switch", "order", "form", "shape")
 
@@ -64,6 +70,8 @@ class Param:
             object.__setattr__(self, "role", "switch")
         if self.role is not None and self.role not in self.ROLES:
             raise ValueError(f"Param {self.name}: role {self.role!r} is not one of {self.ROLES}")
+        if self.null_order not in (1, 2):
+            raise ValueError(f"Param {self.name}: null_order must be 1 or 2")
         if self.role in ("order", "form") and self.null is None:
             raise ValueError(f"Param {self.name}: role {self.role!r} needs a null value")
 

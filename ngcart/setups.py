@@ -20,6 +20,8 @@ from .errors import InputError
 from .solver.problem import BiphasicProblem, Boundaries
 
 KINDS = ("confined-compression", "unconfined-compression", "indentation")
+#: [test] entries that are experiment conditions of the model's effects (Effect.conditions)
+CONDITIONS = ("bath_concentration",)
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,7 @@ def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *
     integrate; indentation refines the mesh along their indenter paths)."""
     options.check()
     h = specimen.thickness
+    conditions = {k: test.options[k] for k in CONDITIONS if k in test.options}
     axi = specimen.geometry == "axisymmetric"
     if test.kind == "confined-compression":
         layers = options.layers or (max(2, math.ceil(h / options.maxh)) if options.maxh else 12)
@@ -57,7 +60,8 @@ def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *
         area = math.pi * specimen.width ** 2 / 4 if axi else specimen.width
         bnd = Boundaries(fix_x="left|right|bottom", fix_y="bottom", drained="top")
         return BiphasicProblem(mesh, model, bnd, order=options.order, axisymmetric=False,
-                               thickness=h, force_factor=area / width, jit=jit)
+                               thickness=h, force_factor=area / width, jit=jit,
+                               conditions=conditions)
     if test.kind == "unconfined-compression":
         maxh = options.maxh or min(h, specimen.width / 2) / 4
         if axi:
@@ -69,7 +73,7 @@ def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *
             bnd = Boundaries(fix_x="left", fix_y="bottom", drained="right")
             factor = 2.0
         return BiphasicProblem(mesh, model, bnd, order=options.order, axisymmetric=axi,
-                               thickness=h, force_factor=factor, jit=jit)
+                               thickness=h, force_factor=factor, jit=jit, conditions=conditions)
     if test.kind == "indentation":       # rigid cylinder on a plane-strain strip
         from .solver.indentation import build_indentation
         return build_indentation(specimen, test, model, maxh=options.maxh, order=options.order,

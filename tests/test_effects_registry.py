@@ -17,7 +17,7 @@ from ngcart.errors import InputError
 from ngcart.modelfile import load_model, write_model
 from ngcart.parameters import Param
 
-BUILTIN = ("depth_modulus", "fibrils", "strain_permeability", "viscoelastic")
+BUILTIN = ("depth_modulus", "fibrils", "strain_permeability", "viscoelastic", "osmotic")
 EXAMPLE = Path(__file__).resolve().parents[1] / "ngcart" / "examples" / "custom_effect"
 
 
@@ -39,7 +39,7 @@ def test_builtin_effects_are_registered_with_unique_parameter_names():
     assert {"depth_c1", "depth_c4", "fibre_toe", "perm_kappa"} <= set(other) and "depth_s" not in other
     linear = {n: REGISTRY[n].linear for n in BUILTIN}
     assert linear == {"depth_modulus": True, "fibrils": False, "strain_permeability": False,
-                      "viscoelastic": True}
+                      "viscoelastic": True, "osmotic": False}
     for n in BUILTIN:                           # every effect composes with every other
         for m in BUILTIN:
             Biphasic("finite", sorted({n, m}))

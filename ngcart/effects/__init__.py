@@ -5,11 +5,12 @@ Built in (one module each, docstrings give the equation and source):
   strain_permeability  k = k0 exp(M (J - 1))                           (paper Eq. 3)
   fibrils              tension-only fibres, psi = K/2 sum <e_a>_+^2     (paper Fig. 4)
   viscoelastic         solid relaxation G(t) = 1 + sum g_i exp(-t/tau_i)
+  osmotic              swelling pressure pi(J): Donnan (Lai-Hou-Mow 1991) or Flory-Huggins
 Your own effects: subclass :class:`Effect`, decorate with :func:`register`, and list the file in
 the model file's ``[model] plugins`` (see docs/effects.md and ngcart/examples/custom_effect/).
 """
 from .base import REGISTRY, Effect, ModelContext, catalog, make_effect, register
-from . import depth_modulus, strain_permeability, fibrils, viscoelastic  # noqa: E402,F401  (register)
+from . import depth_modulus, strain_permeability, fibrils, viscoelastic, osmotic  # noqa: E402,F401  (register)
 from .plugins import describe, load_plugins  # noqa: E402
 
 __all__ = ["REGISTRY", "Effect", "ModelContext", "catalog", "describe", "load_plugins",

@@ -20,7 +20,7 @@ move of the measurement loop starts from).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 from ..errors import InputError
@@ -33,13 +33,16 @@ class ModelContext:
 
     P: name -> ngsolve.Parameter (current values of all model parameters);
     depth: normalised depth from the articular surface, 0 at the top, 1 at the bottom (reference);
-    axisymmetric / finite: the analysis kind.
+    axisymmetric / finite: the analysis kind;
+    conditions: name -> ngsolve.Parameter of the experiment conditions the effects declare
+    (``Effect.conditions``, e.g. the bath concentration), set per run from the experiment.
     """
 
     P: dict
     depth: object
     axisymmetric: bool
     finite: bool
+    conditions: dict = field(default_factory=dict)
 
 
 class Effect:
@@ -51,6 +54,9 @@ class Effect:
     linear: ClassVar[bool] = True
     #: option name -> one-line description (non-numerical settings, constructor keywords)
     options: ClassVar[dict] = {}
+    #: experiment conditions the effect reads (not fitted): name -> (dimension, default,
+    #: description); given in an experiment's [test] table or per run (ngcart.experiment)
+    conditions: ClassVar[dict] = {}
     #: form name -> names of the parameters it uses (first: the default); empty: one form
     forms: ClassVar[dict] = {}
     #: forms the measurement loop may add the effect in (default: every form)

@@ -36,17 +36,21 @@ class BiphasicProblem:
     """Spaces, forms and observables of one specimen with one model.
 
     ``force_factor`` converts the platen force of the computational domain to the specimen's
-    (symmetry halves, column-to-specimen area); ``thickness`` defines the normalised depth.
+    (symmetry halves, column-to-specimen area); ``thickness`` defines the normalised depth;
+    ``conditions``: the test's experiment conditions (e.g. bath_concentration), which a run may
+    override (:meth:`configure_run`).
     """
 
     def __init__(self, mesh, model, bnd: Boundaries, *, order: int = 2, axisymmetric: bool,
                  thickness: float, force_factor: float = 1.0, solver: str | None = None,
-                 jit: bool = False):
+                 jit: bool = False, conditions: dict | None = None):
         if order < 1:
             raise ValueError("order k must be >= 1 (Taylor-Hood P(k+1)-P(k))")
         self.mesh, self.model, self.bnd, self.order = mesh, model, bnd, order
         self.axisymmetric, self.thickness, self.force_factor = axisymmetric, thickness, force_factor
         self.solver = solver
+        self.conditions = dict(conditions or {})
+        model.set_conditions(self.conditions)
         self._compiled = IntegrandCompiler(jit)     # jit: machine-code integrands
         V = VectorH1(mesh, order=order + 1, dirichletx=bnd.fix_x, dirichlety=bnd.fix_y)
         Q = H1(mesh, order=order, dirichlet=bnd.drained)
@@ -97,6 +101,11 @@ class BiphasicProblem:
 
     def set_delta(self, value: float):
         self.gf.vec[self.delta_dof] = value
+
+    def configure_run(self, run):
+        """Per-run set-up (called by the drivers before integrating a run): the experiment
+        conditions of the test, overridden by the run's own (``Run.conditions``)."""
+        self.model.set_conditions(dict(self.conditions, **(getattr(run, "conditions", None) or {})))
 
     def prepare(self, t: float):
         """Called before every step attempt at time t (moving devices update themselves here)."""

@@ -1,0 +1,114 @@
+"""``osmotic``: free swelling, confined equilibrium and transient confined compression against
+closed forms and the independent 1D reference (ngcart.effects.osmotic)."""
+import math
+
+import numpy as np
+import pytest
+
+from effects_support import AREA, E, H, HA, K0, NU, Biphasic, ramp_hold, run
+from ngcart import analytic, reference1d
+from ngcart.effects.osmotic import donnan_pressure, flory_huggins_pressure
+from ngcart.errors import InputError
+from ngcart.experiment import load_experiment
+from ngcart.moves import _sides
+from ngcart.model import catalog
+from ngcart.protocol import from_program
+
+CF0 = 0.2          # mol/L (mEq/mL)
+
+
+def swelling(model, kind="unconfined-compression", **mesh):
+    """Free swelling: zero platen force, held until equilibrium (the plug's a^2/(H k) ~ 150 s)."""
+    hist = from_program([{"ramp": "0 N", "over": "1 s"}, {"hold": "3000 s"}], "force")
+    return run(model, hist, kind, "force", rtol=1e-4, **mesh)[1]
+
+
+@pytest.mark.parametrize("kinematics", ["finite", "small"])
+def test_free_swelling_equilibrium_matches_the_donnan_elastic_balance(kinematics):
+    model = Biphasic(kinematics, ["osmotic"], cF0=CF0)
+    v = model.values
+    traj = swelling(model, order=2, maxh=0.5)
+    s = 1 - traj.delta[-1] / H                     # isotropic stretch (frictionless platens)
+    J = s ** 3 if kinematics == "finite" else 1 + 3 * (s - 1)
+    Jc = analytic.free_swelling_J(E, NU, lambda j: donnan_pressure(j, CF0, v["phi0"], 0.15, v["osm_T"]),
+                                  finite=kinematics == "finite")
+    assert Jc > 1.3                                # a real swelling, not a trivial check
+    assert abs(J - Jc) < 1e-6
+
+
+def test_free_swelling_flory_huggins_form():
+    model = Biphasic("finite", ["osmotic"], options={"osmotic": {"form": "flory-huggins"}},
+                     fh_modulus=143.2, fh_chi=0.55)
+    v = model.values
+    traj = swelling(model, order=2, maxh=0.5)
+    J = (1 - traj.delta[-1] / H) ** 3
+    Jc = analytic.free_swelling_J(E, NU, lambda j: flory_huggins_pressure(j, 143.2, v["phi0"], 0.55))
+    assert Jc > 1.05 and abs(J - Jc) < 1e-6
+
+
+@pytest.mark.parametrize("kinematics,bath", [("finite", 0.15), ("small", 0.3)])
+def test_confined_equilibrium_matches_the_donnan_augmented_stress(kinematics, bath):
+    from effects_support import problem
+    from ngcart.solver.stepper import integrate
+    model = Biphasic(kinematics, ["osmotic"], cF0=CF0)
+    v = model.values
+    pr = problem(model, "confined-compression", order=2, layers=8)
+    pr.configure_run(type("R", (), {"conditions": {"bath_concentration": bath}})())
+    traj = integrate(pr, ramp_hold(0.05 * H, 2.0, 600.0), rtol=1e-4)
+    pi = lambda j: donnan_pressure(j, CF0, v["phi0"], bath, v["osm_T"])     # noqa: E731
+    eq = analytic.confined_osmotic_stress(0.05, E, NU, pi, finite=kinematics == "finite")
+    assert abs(traj.force[-1] / AREA - eq) < 1e-4 * eq
+    # the swelling pressure carries a real share of the equilibrium stress
+    assert pi(0.95) > 0.3 * eq
+
+
+def test_transient_confined_compression_matches_the_1d_reference():
+    model = Biphasic("small", ["osmotic"], cF0=CF0)
+    v = model.values
+    pi = lambda j: donnan_pressure(j, CF0, v["phi0"], 0.15, v["osm_T"])     # noqa: E731
+    _, traj = run(model, ramp_hold(0.05 * H, 2.0, 100.0), order=3, layers=12, rtol=1e-4)
+    ref = reference1d.confined_compression_1d(traj.time, H, HA, K0, osmotic=pi,
+                                              displacement=reference1d.RampHold(0.05 * H, 2.0))
+    assert ref.stress[0] == pytest.approx(pi(1.0))          # the pre-stress of the reference state
+    after = traj.time > 0
+    peak = np.max(np.abs(ref.stress))
+    assert np.max(np.abs(traj.force[after] / AREA - ref.stress[after])) < 1e-3 * peak
+    # the osmotic term matters: without it the reference differs by more than 10x the tolerance
+    plain = reference1d.confined_compression_1d(traj.time, H, HA, K0,
+                                                displacement=reference1d.RampHold(0.05 * H, 2.0))
+    assert np.max(np.abs(plain.stress[after] - ref.stress[after])) > 1e-2 * peak
+
+
+def test_bath_concentration_is_an_experiment_condition(tmp_path):
+    (tmp_path / "e.toml").write_text(
+        '[specimen]\ngeometry = "axisymmetric"\nthickness = "1.5 mm"\nwidth = "3 mm"\n'
+        '[test]\nkind = "confined-compression"\ncontrol = "displacement"\n'
+        'bath_concentration = "150 mM"\n'
+        '[[runs]]\nname = "a"\nprogram = [{ramp = "0.05 mm", over = "1 s"}]\n'
+        '[[runs]]\nname = "b"\nbath_concentration = "0.5 mol/L"\n'
+        'program = [{ramp = "0.05 mm", over = "1 s"}]\n')
+    exp = load_experiment(tmp_path / "e.toml")
+    assert exp.test.options["bath_concentration"] == pytest.approx(0.15)
+    assert exp.runs[0].conditions == {} and exp.runs[1].conditions["bath_concentration"] == pytest.approx(0.5)
+    from ngcart.setups import MeshOptions, build_problem
+    model = Biphasic("small", ["osmotic"])
+    pr = build_problem(exp.specimen, exp.test, model, MeshOptions(order=1, layers=2))
+    pr.configure_run(exp.runs[1])
+    assert model.conditions["bath_concentration"].Get() == pytest.approx(0.5)
+    pr.configure_run(exp.runs[0])
+    assert model.conditions["bath_concentration"].Get() == pytest.approx(0.15)
+    (tmp_path / "bad.toml").write_text((tmp_path / "e.toml").read_text().replace('"0.5 mol/L"', '"-1 mM"'))
+    with pytest.raises(InputError, match="negative"):
+        load_experiment(tmp_path / "bad.toml")
+
+
+def test_donnan_pressure_law_and_its_quadratic_null():
+    # FEBio's form R T (sqrt(cF^2 + bosm^2) - bosm), bosm = 2 c*, cF = phiw0 cF0/(J - phis0)
+    RT = 8.314462618 * 310e-3
+    assert donnan_pressure(1.0, 0.2, 0.2, 0.15, 310) == pytest.approx(RT * (math.hypot(0.2, 0.3) - 0.3))
+    assert donnan_pressure(1.0, 0.2, 0.2, 0.0, 310) == pytest.approx(RT * 0.2)     # pure water
+    small = donnan_pressure(1.0, 1e-3, 0.2, 0.15, 310)
+    assert small == pytest.approx(RT * 1e-6 / 0.6, rel=1e-4)    # ~ c_F0^2: null_order 2
+    params = catalog(["osmotic"])
+    assert params["cF0"].null_order == 2 and params["cF0"].unit == "mol/L"
+    assert _sides(params, {"cF0": 0.0}) == (1,)

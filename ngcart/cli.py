@@ -167,6 +167,11 @@ def run_summary(result, force_unit: str) -> dict:
     if result.outputs.get("table"):
         from .outputs import indentation_summary
         out["indentation"] = indentation_summary(result)
+    sw = result.outputs.get("swelling")
+    if sw:
+        out["swelling"] = {"duration_s": float(sw["time"][-1]),
+                           "platen_displacement_mm": float(sw["displacement"][-1]),
+                           "axial_stretch": sw["stretch"], "relative_rate_at_end": sw["rate"]}
     return out
 
 
@@ -217,6 +222,12 @@ def cmd_simulate(args) -> int:
     if indentation:
         from .outputs import write_indentation_files
         written += write_indentation_files(out, indentation)
+    swollen = {r.run: {k: r.outputs["swelling"][k] for k in ("time", "displacement", "force")}
+               for r in results if r.outputs.get("swelling")}
+    if swollen:                     # the free-swelling pre-step of every run (ngcart.solver.swelling)
+        from .outputs import write_tables_csv
+        write_tables_csv(out / "swelling.csv", swollen, {"displacement": "mm", "force": unit})
+        written.append("swelling.csv")
     if not args.quiet:
         print(f"ngcart: wrote {', '.join(written)} to {out}")
     return 0

@@ -37,13 +37,16 @@ RUN_CONDITIONS = {"bath_concentration": "concentration"}
 #: None: the method's own default (ngcart.solver.indentation.PENALTY_FACTOR: 100 and 1);
 #: drainage: "seepage" (Q.n = c_s p on the free surfaces) or "drained" (p = 0 there; no seepage)
 #: bath_concentration: salt concentration c* of the bath (mol/L; the osmotic effect's condition,
-#: default 0.15 M); a run may give its own
+#: default 0.15 M); a run may give its own; swelling: "pre-step" (a model with a swelling effect
+#: first swells in the bath at zero force, ngcart.solver.swelling) or "none" (from J = 1)
 TEST_OPTIONS = {"seepage": ("seepage", ("indentation",), 1.0),
                 "drainage": (("seepage", "drained"), ("indentation",), "seepage"),
                 "contact": (("lagrange", "penalty"), ("indentation",), "lagrange"),
                 "penalty_factor": ("dimensionless", ("indentation",), None),
                 "bath_concentration": ("concentration", ("confined-compression",
-                                                         "unconfined-compression"), None)}
+                                                         "unconfined-compression"), None),
+                "swelling": (("pre-step", "none"), ("confined-compression", "unconfined-compression"),
+                             "pre-step")}
 #: a measured force drive is simplified to within max(1e-3 x peak, NOISE_TOLERANCE x noise)
 NOISE_TOLERANCE = 5.0
 

@@ -121,7 +121,8 @@ class ForwardModel:
 
     def tangent_supported(self) -> bool:
         from .solver.tangent import supported
-        return supported(self.model, self.problem.fc)
+        # a pre-swollen start depends on the parameters: its sensitivity is not propagated
+        return supported(self.model, self.problem.fc) and not getattr(self.problem, "pre_swell", False)
 
     def tangent_jacobian(self, values: dict, names, *, adapt: bool = True):
         """(prediction, [d prediction_i / d value]) by tangent-linear sensitivities.

@@ -291,9 +291,10 @@ def write_table_csv(path, table: dict):
     return write_tables_csv(path, {None: table})
 
 
-def write_tables_csv(path, tables: dict):
+def write_tables_csv(path, tables: dict, units: dict | None = None):
     """Tables of several runs (run name -> {column: array}) in one long CSV with a first column
-    ``run`` (left out when the only key is None), units in the header, atomically."""
+    ``run`` (left out when the only key is None), units in the header (``UNITS``, updated by
+    ``units``), atomically."""
     import csv
     import io
 
@@ -302,11 +303,12 @@ def write_tables_csv(path, tables: dict):
     w = csv.writer(buf, lineterminator="\n")
     named = list(tables) != [None]
     header = None
+    units = dict(UNITS, **(units or {}))
     for run, table in tables.items():
         cols = list(table)
         if header is None:
             header = cols
-            w.writerow((["run"] if named else []) + [f"{c} [{UNITS.get(c, '-')}]" for c in cols])
+            w.writerow((["run"] if named else []) + [f"{c} [{units.get(c, '-')}]" for c in cols])
         elif cols != header:
             raise ValueError(f"run {run!r} has columns {cols}, the first run {header}")
         for row in zip(*(np.asarray(table[c], dtype=float) for c in cols)):

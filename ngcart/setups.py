@@ -52,6 +52,7 @@ def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *
     options.check()
     h = specimen.thickness
     conditions = {k: test.options[k] for k in CONDITIONS if k in test.options}
+    pre_swell = test.kind != "indentation" and test.option("swelling") == "pre-step"
     axi = specimen.geometry == "axisymmetric"
     if test.kind == "confined-compression":
         layers = options.layers or (max(2, math.ceil(h / options.maxh)) if options.maxh else 12)
@@ -61,7 +62,7 @@ def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *
         bnd = Boundaries(fix_x="left|right|bottom", fix_y="bottom", drained="top")
         return BiphasicProblem(mesh, model, bnd, order=options.order, axisymmetric=False,
                                thickness=h, force_factor=area / width, jit=jit,
-                               conditions=conditions)
+                               conditions=conditions, pre_swell=pre_swell)
     if test.kind == "unconfined-compression":
         maxh = options.maxh or min(h, specimen.width / 2) / 4
         if axi:
@@ -73,7 +74,8 @@ def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *
             bnd = Boundaries(fix_x="left", fix_y="bottom", drained="right")
             factor = 2.0
         return BiphasicProblem(mesh, model, bnd, order=options.order, axisymmetric=axi,
-                               thickness=h, force_factor=factor, jit=jit, conditions=conditions)
+                               thickness=h, force_factor=factor, jit=jit, conditions=conditions,
+                               pre_swell=pre_swell)
     if test.kind == "indentation":       # rigid cylinder on a plane-strain strip
         from .solver.indentation import build_indentation
         return build_indentation(specimen, test, model, maxh=options.maxh, order=options.order,

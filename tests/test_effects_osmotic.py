@@ -5,14 +5,16 @@ import math
 import numpy as np
 import pytest
 
-from effects_support import AREA, E, H, HA, K0, NU, Biphasic, ramp_hold, run
+from effects_support import AREA, E, H, HA, K0, NU, PLUG, Biphasic, ramp_hold, run
 from ngcart import analytic, reference1d
 from ngcart.effects.osmotic import donnan_pressure, flory_huggins_pressure
 from ngcart.errors import InputError
-from ngcart.experiment import load_experiment
-from ngcart.moves import _sides
+from ngcart.experiment import Run, Test, load_experiment
 from ngcart.model import catalog
+from ngcart.moves import _sides
 from ngcart.protocol import from_program
+from ngcart.setups import MeshOptions, build_problem
+from ngcart.solver.stepper import integrate
 
 CF0 = 0.2          # mol/L (mEq/mL)
 
@@ -48,12 +50,11 @@ def test_free_swelling_flory_huggins_form():
 
 @pytest.mark.parametrize("kinematics,bath", [("finite", 0.15), ("small", 0.3)])
 def test_confined_equilibrium_matches_the_donnan_augmented_stress(kinematics, bath):
-    from effects_support import problem
-    from ngcart.solver.stepper import integrate
     model = Biphasic(kinematics, ["osmotic"], cF0=CF0)
     v = model.values
-    pr = problem(model, "confined-compression", order=2, layers=8)
-    pr.configure_run(type("R", (), {"conditions": {"bath_concentration": bath}})())
+    pr = build_problem(PLUG, Test("confined-compression", "displacement", {"swelling": "none"}),
+                       model, MeshOptions(order=2, layers=8))
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0), conditions={"bath_concentration": bath}))
     traj = integrate(pr, ramp_hold(0.05 * H, 2.0, 600.0), rtol=1e-4)
     pi = lambda j: donnan_pressure(j, CF0, v["phi0"], bath, v["osm_T"])     # noqa: E731
     eq = analytic.confined_osmotic_stress(0.05, E, NU, pi, finite=kinematics == "finite")
@@ -90,9 +91,9 @@ def test_bath_concentration_is_an_experiment_condition(tmp_path):
     exp = load_experiment(tmp_path / "e.toml")
     assert exp.test.options["bath_concentration"] == pytest.approx(0.15)
     assert exp.runs[0].conditions == {} and exp.runs[1].conditions["bath_concentration"] == pytest.approx(0.5)
-    from ngcart.setups import MeshOptions, build_problem
     model = Biphasic("small", ["osmotic"])
     pr = build_problem(exp.specimen, exp.test, model, MeshOptions(order=1, layers=2))
+    assert pr.pre_swell                       # the default: a free-swelling pre-step
     pr.configure_run(exp.runs[1])
     assert model.conditions["bath_concentration"].Get() == pytest.approx(0.5)
     pr.configure_run(exp.runs[0])
@@ -112,3 +113,70 @@ def test_donnan_pressure_law_and_its_quadratic_null():
     params = catalog(["osmotic"])
     assert params["cF0"].null_order == 2 and params["cF0"].unit == "mol/L"
     assert _sides(params, {"cF0": 0.0}) == (1,)
+
+
+def _uniaxial_swelling(pi):
+    """The confined column's swollen stretch: sigma_e,zz(l) = pi(l), l = J (uniaxial)."""
+    from scipy.optimize import brentq
+    mu, lam, _ = analytic.lame(E, NU)
+    return brentq(lambda J: (mu * (J * J - 1) + lam * math.log(J)) / J - pi(J), 1.0, 5.0, xtol=1e-15)
+
+
+def test_pre_step_swells_the_plug_freely_and_the_test_starts_from_there():
+    model = Biphasic("finite", ["osmotic"], cF0=CF0)
+    v = model.values
+    pr = build_problem(PLUG, Test("unconfined-compression", "displacement"), model,
+                       MeshOptions(order=2, maxh=0.5))
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0)))
+    sw = pr.swelling
+    pi = lambda j: donnan_pressure(j, CF0, v["phi0"], 0.15, v["osm_T"])     # noqa: E731
+    assert abs(sw.stretch ** 3 - analytic.free_swelling_J(E, NU, pi)) < 1e-6
+    assert abs(sw.force[-1]) < 1e-8 and sw.displacement[-1] < -0.2 and sw.rate < 1e-4
+    traj = integrate(pr, ramp_hold(0.05 * H, 1.0, 1.0), rtol=1e-4)
+    assert traj.delta[0] == 0.0 and traj.delta[-1] == pytest.approx(0.05 * H)   # from the swollen top
+    # the first step starts from equilibrium: a small force, not the jump pi(1) A of J = 1
+    assert abs(traj.force[1]) < 1e-2 * np.max(np.abs(traj.force))
+    # again (same parameters): the pre-step is reused, reset() restores the swollen state
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0)))
+    assert pr.swelling is sw
+
+
+@pytest.mark.parametrize("kinematics", ["finite"])
+def test_pre_step_in_the_confined_chamber_then_equilibrium_from_the_swollen_state(kinematics):
+    model = Biphasic(kinematics, ["osmotic"], cF0=CF0)
+    v = model.values
+    pr = build_problem(PLUG, Test("confined-compression", "displacement"), model,
+                       MeshOptions(order=2, layers=8))
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0)))
+    pi = lambda j: donnan_pressure(j, CF0, v["phi0"], 0.15, v["osm_T"])     # noqa: E731
+    ls = _uniaxial_swelling(pi)
+    assert abs(pr.swelling.stretch - ls) < 1e-6
+    d = 0.1 * H
+    traj = integrate(pr, ramp_hold(d, 2.0, 600.0), rtol=1e-4)
+    eq = analytic.confined_osmotic_stress(1 - (ls - d / H), E, NU, pi)
+    assert abs(traj.force[-1] / AREA - eq) < 1e-4 * eq
+
+
+def test_simulate_writes_the_pre_step_as_its_own_output(tmp_path, capsys):
+    import csv
+    import json
+
+    from ngcart.cli import main
+    (tmp_path / "e.toml").write_text(
+        '[specimen]\ngeometry = "axisymmetric"\nthickness = "1.5 mm"\nwidth = "3 mm"\n'
+        '[test]\nkind = "confined-compression"\ncontrol = "displacement"\n'
+        '[[runs]]\nname = "saline"\nprogram = [{ramp = "0.05 mm", over = "1 s"}, {hold = "5 s"}]\n'
+        '[[runs]]\nname = "hypertonic"\nbath_concentration = "1 mol/L"\n'
+        'program = [{ramp = "0.05 mm", over = "1 s"}, {hold = "5 s"}]\n')
+    (tmp_path / "m.toml").write_text('[model]\nkinematics = "finite"\neffects = ["osmotic"]\n'
+                                     '[parameters]\ncF0 = "0.2 mol/L"\n')
+    out = tmp_path / "r"
+    assert main(["simulate", str(tmp_path / "e.toml"), "--model", str(tmp_path / "m.toml"),
+                 "--out", str(out), "--order", "1", "--quiet"]) == 0
+    with open(out / "swelling.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["run", "time [s]", "displacement [mm]", "force [N]"]
+    runs = json.loads((out / "summary.json").read_text())["runs"]
+    s1, s2 = (r["swelling"]["axial_stretch"] for r in runs)
+    assert s1 > s2 > 1.0                   # a saltier bath screens the charges: less swelling
+    assert runs[0]["swelling"]["platen_displacement_mm"] == pytest.approx(-(s1 - 1) * 1.5)

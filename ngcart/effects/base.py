@@ -63,6 +63,9 @@ class Effect:
     addable_forms: ClassVar[tuple | None] = None
     #: the instance's form (None: the default form, or no forms)
     form: str | None = None
+    #: True when the reference state (J = 1) is not in equilibrium in the bath (a swelling
+    #: pressure): runs then start with the free-swelling pre-step (ngcart.solver.swelling)
+    swells: ClassVar[bool] = False
 
     # -- forms and options ------------------------------------------------------------------
     @classmethod

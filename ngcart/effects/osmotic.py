@@ -114,6 +114,7 @@ class Osmotic(Effect):
     conditions = {"bath_concentration": ("concentration", BATH_DEFAULT,
                                          "salt concentration c* of the bath (1:1 electrolyte)")}
     linear = False
+    swells = True
 
     def __init__(self, form: str | None = None):
         self.form = self.check_form(form)

@@ -38,12 +38,13 @@ class BiphasicProblem:
     ``force_factor`` converts the platen force of the computational domain to the specimen's
     (symmetry halves, column-to-specimen area); ``thickness`` defines the normalised depth;
     ``conditions``: the test's experiment conditions (e.g. bath_concentration), which a run may
-    override (:meth:`configure_run`).
+    override (:meth:`configure_run`); ``pre_swell``: every run starts with the free-swelling
+    pre-step (:mod:`ngcart.solver.swelling`) when the model has a swelling effect.
     """
 
     def __init__(self, mesh, model, bnd: Boundaries, *, order: int = 2, axisymmetric: bool,
                  thickness: float, force_factor: float = 1.0, solver: str | None = None,
-                 jit: bool = False, conditions: dict | None = None):
+                 jit: bool = False, conditions: dict | None = None, pre_swell: bool = False):
         if order < 1:
             raise ValueError("order k must be >= 1 (Taylor-Hood P(k+1)-P(k))")
         self.mesh, self.model, self.bnd, self.order = mesh, model, bnd, order
@@ -51,6 +52,11 @@ class BiphasicProblem:
         self.solver = solver
         self.conditions = dict(conditions or {})
         model.set_conditions(self.conditions)
+        self.pre_swell = bool(pre_swell) and any(getattr(e, "swells", False) for e in model.effects)
+        self.swelling = None            # the last pre-step's curve (ngcart.solver.swelling.Swelling)
+        self._swell_key = None
+        self._x0 = None                 # the state reset() restores (None: zero)
+        self._delta0 = 0.0              # its platen position: delta is counted from it
         self._compiled = IntegrandCompiler(jit)     # jit: machine-code integrands
         V = VectorH1(mesh, order=order + 1, dirichletx=bnd.fix_x, dirichlety=bnd.fix_y)
         Q = H1(mesh, order=order, dirichlet=bnd.drained)
@@ -100,12 +106,27 @@ class BiphasicProblem:
         return free
 
     def set_delta(self, value: float):
-        self.gf.vec[self.delta_dof] = value
+        self.gf.vec[self.delta_dof] = value + self._delta0
 
     def configure_run(self, run):
         """Per-run set-up (called by the drivers before integrating a run): the experiment
         conditions of the test, overridden by the run's own (``Run.conditions``)."""
         self.model.set_conditions(dict(self.conditions, **(getattr(run, "conditions", None) or {})))
+        if self.pre_swell:
+            key = (tuple(self.model.values.values()),
+                   tuple(c.Get() for c in self.model.conditions.values()))
+            if key != self._swell_key:
+                from .swelling import free_swelling
+                self.swelling = free_swelling(self)
+                self._swell_key = key
+
+    def set_initial_state(self, x, delta: float = 0.0):
+        """The state :meth:`reset` restores (a copy of the solution vector; None: the zero
+        state) and its platen position, from which :attr:`delta` and the prescribed platen
+        displacement are counted (the free-swelling pre-step)."""
+        self._x0 = None if x is None else np.array(x, dtype=float)
+        self._delta0 = float(delta) if x is not None else 0.0
+        self._swell_key = None if x is None else self._swell_key
 
     def prepare(self, t: float):
         """Called before every step attempt at time t (moving devices update themselves here)."""
@@ -118,7 +139,7 @@ class BiphasicProblem:
     # -- observables ------------------------------------------------------------------------
     @property
     def delta(self) -> float:
-        return self.gf.vec[self.delta_dof]
+        return self.gf.vec[self.delta_dof] - self._delta0
 
     @property
     def force(self) -> float:
@@ -151,10 +172,14 @@ class BiphasicProblem:
         u1.vec.data = self.gf.components[0].vec
 
     def reset(self):
-        """Back to the undeformed, unloaded state at t = 0."""
-        self.gf.vec[:] = 0.0
+        """Back to the state at t = 0: undeformed and unloaded, or the swollen state of the
+        pre-step (:meth:`set_initial_state`; internal variables restart from zero there)."""
+        if self._x0 is None:
+            self.gf.vec[:] = 0.0
+        else:
+            self.gf.vec.FV().NumPy()[:] = self._x0
         for g in self.u_hist:
-            g.vec[:] = 0.0
+            g.vec.data = self.gf.components[0].vec
         for fn in self.fc.reset_callbacks:
             fn()
 

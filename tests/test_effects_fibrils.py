@@ -161,3 +161,55 @@ def test_directions_option():
                   times=base.time)
     i = int(np.argmax(both.force))
     assert base.force[i] < rad.force[i] < both.force[i]
+
+
+def _slack_density(x, er, distribution):
+    from ngcart.effects.fibrils import DISTRIBUTIONS
+    xi = x / er
+    for a, b, c in DISTRIBUTIONS[distribution]:
+        if a <= xi <= b:
+            return np.polynomial.Polynomial(c)(xi) / er
+    return 0.0
+
+
+def _recruited_stress(e, k, er, distribution):
+    """K int_0^min(e, e_r) (e - x) w(x) dx by quadrature (independent of the moment polynomials)."""
+    from scipy.integrate import quad
+    m = min(e, er)
+    points = [er / 2] if distribution == "triangular" and m > er / 2 else None
+    return k * quad(lambda x: (e - x) * _slack_density(x, er, distribution), 0, m, points=points,
+                    epsabs=1e-15, epsrel=1e-13)[0]
+
+
+@pytest.mark.parametrize("distribution", ["uniform", "triangular", "linear"])
+@pytest.mark.parametrize("er", [0.02, 0.002])          # lateral strain inside / beyond the range
+def test_recruitment_drained_unconfined_equilibrium_matches_the_integral(distribution, er):
+    """Drained (k0 x 1e4) unconfined equilibrium at 10 %: uniform lateral strain e with
+    sigma_rr = lam (2 e - eps) + 2 mu e + s(e) = 0 (radial and hoop fibres), vertical fibres
+    compressed; platen stress -(lam (2 e - eps) - 2 mu eps)."""
+    from scipy.optimize import brentq
+
+    from effects_support import LAM
+    eps = 0.1
+    model = Biphasic("small", ["fibrils"], options={"fibrils": {"form": "recruitment",
+                                                                "distribution": distribution}},
+                     K=K, fibre_recruit=er, k0=K0 * 1e4)
+    _, traj = run(model, ramp_hold(eps * H, 1.0, 5.0), "unconfined-compression", order=1, maxh=0.75)
+    e = brentq(lambda e: LAM * (2 * e - eps) + 2 * MU * e + _recruited_stress(e, K, er, distribution),
+               0.0, 0.1, xtol=1e-15)
+    assert (e < er) == (er == 0.02)
+    sigma = -(LAM * (2 * e - eps) - 2 * MU * eps)
+    assert abs(traj.force[-1] / AREA - sigma) < 1e-6 * sigma
+
+
+def test_recruitment_stress_law():
+    from ngcart.effects.fibrils import recruitment_stress
+    e = np.linspace(0.0, 0.05, 11)
+    for d in ("uniform", "triangular", "linear"):
+        ref = [_recruited_stress(x, K, 0.02, d) for x in e]
+        assert np.max(np.abs(recruitment_stress(e, K, 0.02, d) - ref)) < 1e-12 * K
+    # uniform slack strains: the toe law with beta = 2; beyond e_r: K (e - mean slack strain)
+    assert recruitment_stress(0.01, K, 0.02) == pytest.approx(K * 0.01 ** 2 / (2 * 0.02))
+    assert recruitment_stress(0.05, K, 0.02, "linear") == pytest.approx(K * (0.05 - 0.02 / 3))
+    with pytest.raises(InputError, match="distribution"):
+        Fibrils(form="recruitment", distribution="gauss")

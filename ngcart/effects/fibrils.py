@@ -47,6 +47,20 @@ change of form), beta = option ``toe_exponent`` (default 2).  With beta = 2 this
 stress of fibres recruited with slack strains spread uniformly over [0, e_t].  The energy is
 the integral of s (psi_a = K e_t^2 (e/e_t)^(beta+1) / (beta (beta+1)) in the toe).
 
+Form ``recruitment`` (fibres of one family engage one after another: each fibre is linear in its
+own strain above its slack strain x, and the slack strains are spread with a density w(x) over
+[0, e_r], e_r = ``fibre_recruit``, option ``distribution``):
+
+    s(e) = K int_0^min(e, e_r) (e - x) w(x) dx,
+    psi_a = K [e^2 F(m)/2 - e M1(m) + M2(m)/2],   m = min(e, e_r),
+
+F, M1, M2 the distribution's cumulative moments int_0^m x^j w(x) dx (j = 0, 1, 2), exact
+polynomials for the piecewise-polynomial densities offered: "uniform" (w = 1/e_r, the toe form
+with beta = 2), "triangular" (symmetric, mode e_r/2), "linear" (w = 2 (e_r - x)/e_r^2: most
+fibres engage first).  Beyond e_r the law is linear, s = K (e - mean slack strain).  e_r = 0
+(null, role "form") is the linear law.  Checked against the numerical integral of s(e) in
+drained unconfined equilibrium (tests/test_effects_fibrils.py).
+
 Checks (tests/test_effects_fibrils.py): unconfined compression of a plug matches the transversely
 isotropic closed form with E_f = K (instantaneous modulus 3 mu + K/2, equilibrium
 H_A - 2 lam^2/(2 lam + 2 mu + K)); in confined compression the lateral strain is zero and the
@@ -61,7 +75,9 @@ The paper's spring stiffness K (3.5 MPa, Table 1) is a spring constant of a disc
 network; reading it as the continuum fibre modulus is our interpretation (the only one that is
 mesh independent), so a fitted K is a continuum modulus.
 
-Source: the seed paper, Sec. 2.4, Fig. 4, Table 1; Soulhat, Buschmann & Shirazi-Adl 1999
+Source: the seed paper, Sec. 2.4, Fig. 4, Table 1; recruitment: Shah, Hukins & Vogel 1977,
+Hurschler, Loitz-Ramage & Vanderby 1997 (J Biomech Eng 119:392), as in ucompress' fibre
+options; Soulhat, Buschmann & Shirazi-Adl 1999
 (J Biomech Eng 121:340); Li et al. 1999 (Clin Biomech 14:673).
 """
 from __future__ import annotations
@@ -130,6 +146,62 @@ def _power(x, p: float):
     return IfPos(x, exp(p * log(IfPos(x, x, 1.0))), 0.0)
 
 
+#: slack-strain densities g(xi) on [0, 1] (w(x) = g(x/e_r)/e_r): pieces (start, end, coefficients
+#: of g in xi, lowest first)
+DISTRIBUTIONS = {"uniform": ((0.0, 1.0, (1.0,)),),
+                 "triangular": ((0.0, 0.5, (0.0, 4.0)), (0.5, 1.0, (4.0, -4.0))),
+                 "linear": ((0.0, 1.0, (2.0, -2.0)),)}
+
+
+def _moment_pieces(distribution: str, j: int):
+    """Pieces (start, end, polynomial G_j(z) = int_0^z xi^j g(xi) dxi on [start, end]) of a
+    distribution's cumulative j-th moment (numpy polynomials, exact)."""
+    from numpy.polynomial import Polynomial
+    out, acc = [], 0.0
+    for a, b, coef in DISTRIBUTIONS[distribution]:
+        integrand = Polynomial(coef) * Polynomial([0.0] * j + [1.0])
+        prim = integrand.integ()
+        piece = prim - prim(a) + acc
+        out.append((a, b, piece))
+        acc = float(piece(b))
+    return out
+
+
+def _poly_cf(poly, z):
+    """A numpy Polynomial evaluated on a CoefficientFunction (Horner)."""
+    c = list(poly.coef)
+    out = c[-1] + 0 * z
+    for a in reversed(c[:-1]):
+        out = out * z + a
+    return out
+
+
+def _moment_cf(distribution: str, j: int, z):
+    """G_j(z) of :func:`_moment_pieces` as a CF, z in [0, 1]."""
+    pieces = _moment_pieces(distribution, j)
+    out = _poly_cf(pieces[-1][2], z)
+    for a, b, poly in reversed(pieces[:-1]):
+        out = IfPos(z - b, out, _poly_cf(poly, z))
+    return out
+
+
+def recruitment_stress(e, K, er, distribution: str = "uniform"):
+    """s(e) = K int_0^min(e, e_r) (e - x) w(x) dx (numpy, exact; for checks and plots)."""
+    import numpy as np
+    e = np.maximum(np.asarray(e, float), 0.0)
+    if er == 0:
+        return K * e
+    z = np.minimum(e / er, 1.0)
+
+    def G(j):
+        out = np.zeros_like(z)
+        for a, b, poly in _moment_pieces(distribution, j):
+            sel = (z >= a) & (z <= b)
+            out[sel] = poly(z[sel])
+        return out
+    return K * (e * G(0) - er * G(1))
+
+
 @register
 class Fibrils(Effect):
     """Tension-only fibrils psi = K/2 sum_a <e_a>_+^2, e_a = a.eps.a or |F a| - 1 [paper Fig. 4, Table 1].
@@ -146,19 +218,25 @@ class Fibrils(Effect):
         Param("fibre_toe", 0.0, "dimensionless", (0.0, 0.2), null=0.0, role="form", fixed=True,
               label="a toe region of the fibre law",
               description="toe form: fibre strain e_t at the end of the toe region (0: linear law)"),
+        Param("fibre_recruit", 0.0, "dimensionless", (0.0, 0.3), null=0.0, role="form", fixed=True,
+              label="gradual recruitment of the fibres",
+              description="recruitment form: largest slack strain e_r (0: all fibres engaged at once)"),
     )
-    forms = {"linear": ("K",), "toe": ("K", "fibre_toe")}
+    forms = {"linear": ("K",), "toe": ("K", "fibre_toe"), "recruitment": ("K", "fibre_recruit")}
     addable_forms = ("linear",)
     linear = False
     options = {"directions": 'fibre directions: names ("x", "y", "hoop"/"z") or vectors; '
                              'default ["x", "y", "hoop"]',
                "smoothing": "strain width w of the smoothed switch (e + sqrt(e^2 + w^2))/2; "
                             "default 0 (the paper's sharp tension-only law)",
-               "form": '"linear" (default) or "toe" (power-law toe region up to fibre_toe)',
-               "toe_exponent": "exponent beta of the toe's stress (e/e_t)^beta; default 2"}
+               "form": '"linear" (default), "toe" (power-law toe region up to fibre_toe) or '
+                       '"recruitment" (slack strains spread over [0, fibre_recruit])',
+               "toe_exponent": "exponent beta of the toe's stress (e/e_t)^beta; default 2",
+               "distribution": 'recruitment form: density of the slack strains, "uniform" '
+                               '(default), "triangular" or "linear" (decreasing)'}
 
     def __init__(self, directions=DEFAULT_DIRECTIONS, smoothing: float = 0.0, form: str | None = None,
-                 toe_exponent: float = 2.0):
+                 toe_exponent: float = 2.0, distribution: str = "uniform"):
         if isinstance(directions, str) or not len(directions):
             raise InputError(f"directions must be a non-empty list, got {directions!r}",
                              where="directions", fix='write directions = ["x", "y", "hoop"]')
@@ -174,6 +252,11 @@ class Fibrils(Effect):
             raise InputError(f"toe_exponent {toe_exponent!r} is not a number in (1, 10]",
                              where="[model.fibrils] toe_exponent",
                              fix="use e.g. toe_exponent = 2 (fibres recruited uniformly over the toe)")
+        if distribution not in DISTRIBUTIONS:
+            raise InputError(f"unknown slack-strain distribution {distribution!r}",
+                             where="[model.fibrils] distribution",
+                             fix="use " + " or ".join(f'"{d}"' for d in DISTRIBUTIONS))
+        self.distribution = distribution
 
     def options_dict(self) -> dict:
         out = super().options_dict()
@@ -183,12 +266,16 @@ class Fibrils(Effect):
             out["smoothing"] = self.smoothing
         if self.toe_exponent != 2.0:
             out["toe_exponent"] = self.toe_exponent
+        if self.distribution != "uniform":
+            out["distribution"] = self.distribution
         return out
 
     def match_form(self, values: dict, form: str) -> tuple[dict, bool]:
-        """linear -> toe is nested: the toe strain 0 is the linear law."""
+        """linear -> toe and linear -> recruitment are nested: e_t = 0 / e_r = 0 is the linear law."""
         if form == "toe" and self.form == "linear":
             return {"K": values["K"], "fibre_toe": 0.0}, True
+        if form == "recruitment" and self.form == "linear":
+            return {"K": values["K"], "fibre_recruit": 0.0}, True
         raise NotImplementedError(form)
 
     def tension(self, e):
@@ -203,8 +290,21 @@ class Fibrils(Effect):
         psi = 0
         for a in self.vectors:
             e = self.tension(kin.fibre_strain(CF(a)))
-            psi = psi + (self.toe_energy(e, ctx.P["fibre_toe"]) if self.form == "toe" else 0.5 * e ** 2)
+            if self.form == "toe":
+                psi = psi + self.toe_energy(e, ctx.P["fibre_toe"])
+            elif self.form == "recruitment":
+                psi = psi + self.recruitment_energy(e, ctx.P["fibre_recruit"])
+            else:
+                psi = psi + 0.5 * e ** 2
         return K * psi
+
+    def recruitment_energy(self, e, er):
+        """psi_a / K of the recruitment form for the tension part e >= 0 (module doc):
+        e^2 G0(z)/2 - e e_r G1(z) + e_r^2 G2(z)/2, z = min(e/e_r, 1)."""
+        scale = IfPos(er - 1e-12, er, 1e-12)
+        z = IfPos(e - er, 1.0, e / scale)
+        G0, G1, G2 = (_moment_cf(self.distribution, j, z) for j in range(3))
+        return 0.5 * e * e * G0 - e * er * G1 + 0.5 * er * er * G2
 
     def toe_energy(self, e, et):
         """psi_a / K of the toe form for the tension part e >= 0 (module doc)."""
@@ -218,4 +318,5 @@ class Fibrils(Effect):
     def __repr__(self):
         extra = f", smoothing={self.smoothing!r}" if self.smoothing else ""
         extra += f", form={self.form!r}" if self.form != "linear" else ""
+        extra += f", distribution={self.distribution!r}" if self.distribution != "uniform" else ""
         return f"Fibrils(directions={list(self.directions)!r}{extra})"

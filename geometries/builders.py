@@ -29,17 +29,24 @@ def _n(length: float, h: float) -> int:
 
 
 def _rectangle(x0: float, x1: float, thickness: float, maxh: float, quads: bool,
-               grading: float | None, left_name: str, order: int) -> ngsolve.Mesh:
+               grading: float | None, left_name: str, order: int,
+               edge_grading: float | None = None) -> ngsolve.Mesh:
     """[x0, x1] × [0, thickness]; quads: structured, triangles: Netgen (OCC) unstructured.
 
     ``grading`` (ratio >= 1): the element size shrinks toward the top, from maxh at the bottom
     to maxh/grading at the top: structured quads get the fewest geometric layers doing that
     (:func:`graded_layers`), triangles the same size profile h(y) (linear in y, which is what
-    geometric layers are) through Netgen local mesh-size restrictions.
+    geometric layers are) through Netgen local mesh-size restrictions.  ``edge_grading``
+    (quads only): the same in x, toward the right edge x = x1 (a drained lateral surface).
     """
     ny = graded_layers(thickness, maxh, grading)
+    if edge_grading is not None and not quads:
+        raise InputError("edge_grading needs the structured quad mesh", where=_where("plug"),
+                         fix="pass quads=True with edge_grading")
     if quads:
-        xs = uniform_ticks(x0, x1, _n(x1 - x0, maxh))
+        nx = graded_layers(x1 - x0, maxh, edge_grading)
+        xs = [x0 + t for t in graded_ticks(x1 - x0, nx, edge_grading)]
+        xs[-1] = x1
         return structured(xs, graded_ticks(thickness, ny, grading), quads=True,
                           left_name=left_name, order=order)
     face = occ_rectangle(x0, x1, thickness, left_name=left_name)
@@ -72,10 +79,13 @@ def strip(length: float, thickness: float, *, maxh: float, quads: bool = False,
 
 
 def half_strip(half_length: float, thickness: float, *, maxh: float, quads: bool = False,
-               grading: float | None = None, order: int = 1) -> ngsolve.Mesh:
+               grading: float | None = None, order: int = 1,
+               edge_grading: float | None = None) -> ngsolve.Mesh:
     """Half strip [0, half_length] × [0, thickness] for symmetric problems (e.g. unconfined).
 
-    ``left`` is the symmetry plane x = 0; otherwise as :func:`strip`.
+    ``left`` is the symmetry plane x = 0; otherwise as :func:`strip`.  ``edge_grading`` r >= 1
+    (quads): geometric columns, the one at the free edge x = half_length r times narrower than
+    the one at x = 0 (none wider than maxh).
     """
     f = "half_strip"
     half_length = check_positive(f, "half_length", half_length)
@@ -84,15 +94,18 @@ def half_strip(half_length: float, thickness: float, *, maxh: float, quads: bool
     quads = check_bool(f, "quads", quads)
     grading = check_ratio(f, "grading", grading)
     order = check_order(f, order)
-    return _rectangle(0.0, half_length, thickness, maxh, quads, grading, "left", order)
+    edge_grading = check_ratio(f, "edge_grading", edge_grading)
+    return _rectangle(0.0, half_length, thickness, maxh, quads, grading, "left", order, edge_grading)
 
 
 def plug(radius: float, thickness: float, *, maxh: float, quads: bool = False,
-         grading: float | None = None, order: int = 1) -> ngsolve.Mesh:
+         grading: float | None = None, order: int = 1,
+         edge_grading: float | None = None) -> ngsolve.Mesh:
     """Axisymmetric plug, half-section [0, radius] × [0, thickness] in (r, y).
 
     Boundaries ``axis`` (r = 0), ``right`` (r = radius, lateral surface), ``top``, ``bottom``.
-    Meshing options as :func:`strip`.  The solver must weight integrals by r = x.
+    Meshing options as :func:`strip`; ``edge_grading`` as :func:`half_strip` (toward r = radius).
+    The solver must weight integrals by r = x.
     """
     f = "plug"
     radius = check_positive(f, "radius", radius)
@@ -101,7 +114,8 @@ def plug(radius: float, thickness: float, *, maxh: float, quads: bool = False,
     quads = check_bool(f, "quads", quads)
     grading = check_ratio(f, "grading", grading)
     order = check_order(f, order)
-    return _rectangle(0.0, radius, thickness, maxh, quads, grading, "axis", order)
+    edge_grading = check_ratio(f, "edge_grading", edge_grading)
+    return _rectangle(0.0, radius, thickness, maxh, quads, grading, "axis", order, edge_grading)
 
 
 def column(thickness: float, *, width: float | None = None, maxh: float | None = None,

@@ -3,7 +3,8 @@
 A move changes the model structure and frees parameters; each is scored by the same score
 (Lagrange-multiplier) test at the values that reproduce the fitted model (:func:`score`):
 
-  add          an effect the model lacks, in one of its forms (``Effect.addable_forms``): its
+  add          an effect the model lacks (if ``Effect.addable_to`` the fit's experiment), in one
+               of its forms (``Effect.addable_forms``): its
                "switch" parameters from their nulls; its other non-fixed parameters (e.g. a
                relaxation time) are nuisances, held at their defaults in the test and freed after.
   raise-order  the next term of a series already in the model (role "order", e.g. depth_c2, or
@@ -111,6 +112,8 @@ def _options_with_form(options: dict, effect: str, form: str | None) -> dict:
 
 def _add_moves(fit, effect: str) -> list[Move]:
     cls = REGISTRY[effect]
+    if not cls.addable_to(getattr(fit, "experiment", None)):
+        return []
     forms = cls.addable_forms if cls.addable_forms is not None else (tuple(cls.forms) or (None,))
     out = []
     for form in forms:

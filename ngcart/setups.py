@@ -7,12 +7,16 @@
                           per mm depth in plane strain).
   unconfined-compression  axisymmetric half-section [0, D/2] (axis r = 0) or, in plane strain, the
                           half slab [0, L/2] with symmetry at x = 0 (force x 2); impermeable
-                          frictionless platens, free-draining lateral surface.
+                          frictionless platens, free-draining lateral surface; structured quads
+                          graded toward that surface (:func:`drained_layer`), where the
+                          compacted boundary layer of a fast ramp sits.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 import geometries
 
@@ -45,6 +49,33 @@ class MeshOptions:
         return self
 
 
+#: the edge element of a graded unconfined mesh is this many boundary-layer thicknesses wide
+EDGE_LAYERS = 2.0
+#: loading time (s) assumed for the boundary layer when no run is known
+DEFAULT_LOADING_TIME = 1.0
+
+
+def drained_layer(model, runs, *, thickness: float, area: float, control: str) -> float:
+    """Thickness (mm) of the boundary layer at a drained lateral surface at the end of the
+    fastest loading: delta = sqrt(H_A k_c t_c), the consolidation length of the loading time t_c
+    (time to the peak of each run's drive; DEFAULT_LOADING_TIME without runs), with the
+    permeability k_c of the compacted surface: k0 exp(M (-eps_c)) under strain_permeability
+    (eps_c the peak axial strain, or the drained strain F/(E A) under force control, at most
+    0.5), else k0."""
+    from .model import lame
+    v = model.values
+    mu, lam = lame(v["E"], v["nu"])
+    tc, eps = DEFAULT_LOADING_TIME, 0.1
+    hists = [r.history for r in runs if getattr(r, "history", None) is not None]
+    if hists:
+        tc = min(float(h.times[int(np.argmax(np.abs(h.values)))]) for h in hists) or DEFAULT_LOADING_TIME
+        peak = max(h.peak for h in hists)
+        eps = peak / thickness if control == "displacement" else peak / (v["E"] * area)
+    eps = min(max(eps, 0.0), 0.5)
+    k = v["k0"] * (math.exp(-v["M"] * eps) if "M" in v else 1.0)
+    return math.sqrt((lam + 2 * mu) * k * tc)
+
+
 def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *,
                   jit: bool = False, runs=()) -> BiphasicProblem:
     """The discretised problem of one specimen under one test kind (``runs``: the runs it will
@@ -64,13 +95,17 @@ def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *
                                thickness=h, force_factor=area / width, jit=jit,
                                conditions=conditions, pre_swell=pre_swell)
     if test.kind == "unconfined-compression":
-        maxh = options.maxh or min(h, specimen.width / 2) / 4
+        half = specimen.width / 2
+        maxh = options.maxh or min(h, half) / 4
+        area = math.pi * half ** 2 if axi else 2 * half
+        layer = drained_layer(model, runs, thickness=h, area=area, control=test.control)
+        ratio = min(max(maxh / (EDGE_LAYERS * layer), 1.0), 1e3)
         if axi:
-            mesh = geometries.plug(specimen.width / 2, h, maxh=maxh)
+            mesh = geometries.plug(half, h, maxh=maxh, quads=True, edge_grading=ratio)
             bnd = Boundaries(fix_x="axis", fix_y="bottom", drained="right")
             factor = 1.0
         else:
-            mesh = geometries.half_strip(specimen.width / 2, h, maxh=maxh)
+            mesh = geometries.half_strip(half, h, maxh=maxh, quads=True, edge_grading=ratio)
             bnd = Boundaries(fix_x="left", fix_y="bottom", drained="right")
             factor = 2.0
         return BiphasicProblem(mesh, model, bnd, order=options.order, axisymmetric=axi,

@@ -87,6 +87,13 @@ class Effect:
                              fix="use " + " or ".join(f"'{f}'" for f in cls.forms))
         return form
 
+    @classmethod
+    def addable_to(cls, experiment) -> bool:
+        """Whether the measurement loop may add this effect to a fit of ``experiment`` (default:
+        always; an effect that the experiment cannot tell from others may require evidence,
+        e.g. ``osmotic`` a stated bath)."""
+        return True
+
     def parameters(self) -> tuple[Param, ...]:
         """The parameters of this instance's form (all of ``params`` when there are no forms)."""
         if not self.forms:

@@ -119,6 +119,17 @@ class Osmotic(Effect):
     def __init__(self, form: str | None = None):
         self.form = self.check_form(form)
 
+    @classmethod
+    def addable_to(cls, experiment) -> bool:
+        """Only for experiments that state their bath ([test] or a run's bath_concentration):
+        in one unstated bath the swelling pressure is a nonlinear volumetric stress that other
+        laws (a stiffening solid, a fibre toe) mimic, so the loop would name it on no evidence."""
+        if experiment is None:
+            return False
+        key = "bath_concentration"
+        return key in getattr(experiment.test, "options", {}) or any(
+            key in (getattr(r, "conditions", None) or {}) for r in experiment.runs)
+
     def energy(self, kin, ctx):
         P = ctx.P
         J = kin.J

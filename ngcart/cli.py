@@ -252,6 +252,7 @@ def cmd_effects(args) -> int:
     import json
 
     from .effects import REGISTRY, describe, make_effect
+    from .parameters import INTERNAL_UNITS
     if args.model is not None:
         from .modelfile import load_model
         load_model(args.model)
@@ -266,6 +267,9 @@ def cmd_effects(args) -> int:
         print(json.dumps({n: {"summary": REGISTRY[n].summary(), "linear": REGISTRY[n].linear,
                               "module": REGISTRY[n].__module__, "options": REGISTRY[n].options,
                               "forms": {f: list(v) for f, v in REGISTRY[n].forms.items()},
+                              "conditions": {c: {"unit": INTERNAL_UNITS[d] or "-", "default": v,
+                                                 "description": t}
+                                             for c, (d, v, t) in REGISTRY[n].conditions.items()},
                               "parameters": [{"name": p.name, "default": p.default, "unit": p.unit,
                                               "bounds": list(p.bounds), "null": p.null,
                                               "fixed": p.fixed, "log": p.log, "role": p.role,

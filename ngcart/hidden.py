@@ -93,6 +93,25 @@ CASES = {c.name: c for c in (
 )}
 
 
+def two_baths(ramps=(5.0, 50.0), baths=(0.15, 1.0), *, strain: float = 0.05, hold: float = 150.0,
+              thickness: float = 1.0, width: float = 3.0) -> Experiment:
+    """Confined ramp-hold runs, each in every bath (mol/L): the same specimen tested in saline
+    and in a hypertonic bath, where the Donnan pressure of its fixed charges differs."""
+    base = experiment("confined-compression", ramps, strain=strain, hold=hold, thickness=thickness,
+                      width=width)
+    runs = tuple(Run(f"{r.name}, bath {c:g} M", r.history, conditions={"bath_concentration": c})
+                 for c in baths for r in base.runs)
+    test = Test("confined-compression", "displacement", {"bath_concentration": baths[0]})
+    return Experiment("confined compression in two baths (hidden-effect case)", base.specimen,
+                      test, runs)
+
+
+#: swelling hidden: confined compression in saline and in 1 M NaCl (each run starts with the
+#: free-swelling pre-step in its bath); the fixed charge c_F0 = 0.1 mEq/mL
+OSMOTIC_CASE = HiddenCase("osmotic (confined, two baths)", two_baths(), ("osmotic",),
+                          dict(E=0.5, k0=0.02, cF0=0.1), dict(E=0.4, k0=0.03))
+
+
 #: study-only cases: harder ones that show the limits (not required to pass)
 EXTRA_CASES = {c.name: c for c in (
     # loading only: intrinsic viscoelasticity (two branches) mimics the fibrils, the linearised

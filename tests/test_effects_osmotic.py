@@ -180,3 +180,11 @@ def test_simulate_writes_the_pre_step_as_its_own_output(tmp_path, capsys):
     s1, s2 = (r["swelling"]["axial_stretch"] for r in runs)
     assert s1 > s2 > 1.0                   # a saltier bath screens the charges: less swelling
     assert runs[0]["swelling"]["platen_displacement_mm"] == pytest.approx(-(s1 - 1) * 1.5)
+
+
+def test_ngcart_effects_lists_the_bath_condition(capsys):
+    from ngcart.cli import main
+    assert main(["effects", "osmotic"]) == 0
+    out = capsys.readouterr().out
+    assert "condition bath_concentration" in out and "0.15 mol/L" in out
+    assert "cF0" in out and "mol/L" in out

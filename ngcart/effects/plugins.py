@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from ..parameters import INTERNAL_UNITS
 from .base import REGISTRY
 
 _LOADED: dict[Path, object] = {}
@@ -88,6 +89,10 @@ def describe(names=None) -> str:
             lines.append(f"    form {form}{' (default)' if i == 0 else ''}: {', '.join(names)}")
         for opt, text in cls.options.items():
             lines.append(f"    option {opt}: {text}")
+        for cond, (dim, default, text) in cls.conditions.items():
+            unit = INTERNAL_UNITS[dim]
+            lines.append(f"    condition {cond} (experiment: [test] or a run; default {default:g} "
+                         f"{unit}): {text}")
         lines.append("")
     lines.append("null: the value that switches the effect off (the model without it); '-': no null "
                  "(e.g. a time constant, inactive when its g is 0).  The measurement loop may also "

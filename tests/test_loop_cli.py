@@ -86,7 +86,12 @@ def test_fit_then_diagnose_the_fitted_model(synthetic, capsys, builtin_library):
                          "--quiet", *MESH)
     assert code == 0, err
     dx = json.loads((d / "dx" / "diagnosis.json").read_text())
-    assert dx["verdict"] == "noise" and {c["effect"] for c in dx["candidates"]} == set(builtin_effects())
+    from ngcart.effects import REGISTRY
+    from ngcart.experiment import load_experiment
+    exp = load_experiment(d / "data" / "experiment.toml")       # osmotic needs a stated bath
+    addable = {e for e in builtin_effects() if REGISTRY[e].addable_to(exp)}
+    assert "osmotic" not in addable and len(addable) == len(builtin_effects()) - 1
+    assert dx["verdict"] == "noise" and {c["effect"] for c in dx["candidates"]} == addable
     assert dx["rms_over_noise"] == pytest.approx(doc["rms_over_noise"], rel=1e-6)   # no refit
     assert (d / "dx" / "diagnosis_slow.png").is_file() and "[[Verdict]] noise" in out
 

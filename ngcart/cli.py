@@ -263,6 +263,11 @@ def run_summary(result, force_unit: str) -> dict:
     if result.outputs.get("table"):
         from .outputs import indentation_summary
         out["indentation"] = indentation_summary(result)
+    sw = result.outputs.get("swelling")
+    if sw:
+        out["swelling"] = {"duration_s": float(sw["time"][-1]),
+                           "platen_displacement_mm": float(sw["displacement"][-1]),
+                           "axial_stretch": sw["stretch"], "relative_rate_at_end": sw["rate"]}
     return out
 
 
@@ -329,6 +334,12 @@ def cmd_simulate(args) -> int:
     if indentation:
         from .outputs import write_indentation_files
         written += write_indentation_files(out, indentation)
+    swollen = {r.run: {k: r.outputs["swelling"][k] for k in ("time", "displacement", "force")}
+               for r in results if r.outputs.get("swelling")}
+    if swollen:                     # the free-swelling pre-step of every run (ngcart.solver.swelling)
+        from .outputs import write_tables_csv
+        write_tables_csv(out / "swelling.csv", swollen, {"displacement": "mm", "force": unit})
+        written.append("swelling.csv")
     removed = _remove_stale(out, written)
     if not args.quiet:
         print(f"ngcart: wrote {', '.join(written)} to {out}"
@@ -370,6 +381,7 @@ def cmd_effects(args) -> int:
     import json
 
     from .effects import REGISTRY, describe, make_effect
+    from .parameters import INTERNAL_UNITS
     if args.model is not None:
         from .modelfile import load_model
         load_model(args.model)
@@ -384,6 +396,9 @@ def cmd_effects(args) -> int:
         print(json.dumps({n: {"summary": REGISTRY[n].summary(), "linear": REGISTRY[n].linear,
                               "module": REGISTRY[n].__module__, "options": REGISTRY[n].options,
                               "forms": {f: list(v) for f, v in REGISTRY[n].forms.items()},
+                              "conditions": {c: {"unit": INTERNAL_UNITS[d] or "-", "default": v,
+                                                 "description": t}
+                                             for c, (d, v, t) in REGISTRY[n].conditions.items()},
                               "parameters": [{"name": p.name, "default": p.default, "unit": p.unit,
                                               "bounds": list(p.bounds), "null": p.null,
                                               "fixed": p.fixed, "log": p.log, "role": p.role,

@@ -165,6 +165,10 @@ class ForwardModel:
 
     def tangent_supported(self) -> bool:
         from .solver.tangent import supported
+        # a pre-swollen start depends on the parameters: its sensitivity is not propagated
+        from .setups import pre_swells
+        if pre_swells(self.experiment.test, self.model):
+            return False
         # effects without residual hooks need no built problem to answer
         return supported(self.model) or supported(self.model, self.problem.fc)
 

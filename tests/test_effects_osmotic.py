@@ -1,0 +1,190 @@
+"""``osmotic``: free swelling, confined equilibrium and transient confined compression against
+closed forms and the independent 1D reference (ngcart.effects.osmotic)."""
+import math
+
+import numpy as np
+import pytest
+
+from effects_support import AREA, E, H, HA, K0, NU, PLUG, Biphasic, ramp_hold, run
+from ngcart import analytic, reference1d
+from ngcart.effects.osmotic import donnan_pressure, flory_huggins_pressure
+from ngcart.errors import InputError
+from ngcart.experiment import Run, Test, load_experiment
+from ngcart.model import catalog
+from ngcart.moves import _sides
+from ngcart.protocol import from_program
+from ngcart.setups import MeshOptions, build_problem
+from ngcart.solver.stepper import integrate
+
+CF0 = 0.2          # mol/L (mEq/mL)
+
+
+def swelling(model, kind="unconfined-compression", **mesh):
+    """Free swelling: zero platen force, held until equilibrium (the plug's a^2/(H k) ~ 150 s)."""
+    hist = from_program([{"ramp": "0 N", "over": "1 s"}, {"hold": "3000 s"}], "force")
+    return run(model, hist, kind, "force", rtol=1e-4, **mesh)[1]
+
+
+@pytest.mark.parametrize("kinematics", ["finite", "small"])
+def test_free_swelling_equilibrium_matches_the_donnan_elastic_balance(kinematics):
+    model = Biphasic(kinematics, ["osmotic"], cF0=CF0)
+    v = model.values
+    traj = swelling(model, order=2, maxh=0.5)
+    s = 1 - traj.delta[-1] / H                     # isotropic stretch (frictionless platens)
+    J = s ** 3 if kinematics == "finite" else 1 + 3 * (s - 1)
+    Jc = analytic.free_swelling_J(E, NU, lambda j: donnan_pressure(j, CF0, v["phi0"], 0.15, v["osm_T"]),
+                                  finite=kinematics == "finite")
+    assert Jc > 1.3                                # a real swelling, not a trivial check
+    assert abs(J - Jc) < 1e-6
+
+
+def test_free_swelling_flory_huggins_form():
+    model = Biphasic("finite", ["osmotic"], options={"osmotic": {"form": "flory-huggins"}},
+                     fh_modulus=143.2, fh_chi=0.55)
+    v = model.values
+    traj = swelling(model, order=2, maxh=0.5)
+    J = (1 - traj.delta[-1] / H) ** 3
+    Jc = analytic.free_swelling_J(E, NU, lambda j: flory_huggins_pressure(j, 143.2, v["phi0"], 0.55))
+    assert Jc > 1.05 and abs(J - Jc) < 1e-6
+
+
+@pytest.mark.parametrize("kinematics,bath", [("finite", 0.15), ("small", 0.3)])
+def test_confined_equilibrium_matches_the_donnan_augmented_stress(kinematics, bath):
+    model = Biphasic(kinematics, ["osmotic"], cF0=CF0)
+    v = model.values
+    pr = build_problem(PLUG, Test("confined-compression", "displacement", {"swelling": "none"}),
+                       model, MeshOptions(order=2, layers=8))
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0), conditions={"bath_concentration": bath}))
+    traj = integrate(pr, ramp_hold(0.05 * H, 2.0, 600.0), rtol=1e-4)
+    pi = lambda j: donnan_pressure(j, CF0, v["phi0"], bath, v["osm_T"])     # noqa: E731
+    eq = analytic.confined_osmotic_stress(0.05, E, NU, pi, finite=kinematics == "finite")
+    assert abs(traj.force[-1] / AREA - eq) < 1e-4 * eq
+    # the swelling pressure carries a real share of the equilibrium stress
+    assert pi(0.95) > 0.3 * eq
+
+
+def test_transient_confined_compression_matches_the_1d_reference():
+    model = Biphasic("small", ["osmotic"], cF0=CF0)
+    v = model.values
+    pi = lambda j: donnan_pressure(j, CF0, v["phi0"], 0.15, v["osm_T"])     # noqa: E731
+    _, traj = run(model, ramp_hold(0.05 * H, 2.0, 100.0), order=3, layers=12, rtol=1e-4)
+    ref = reference1d.confined_compression_1d(traj.time, H, HA, K0, osmotic=pi,
+                                              displacement=reference1d.RampHold(0.05 * H, 2.0))
+    assert ref.stress[0] == pytest.approx(pi(1.0))          # the pre-stress of the reference state
+    after = traj.time > 0
+    peak = np.max(np.abs(ref.stress))
+    assert np.max(np.abs(traj.force[after] / AREA - ref.stress[after])) < 1e-3 * peak
+    # the osmotic term matters: without it the reference differs by more than 10x the tolerance
+    plain = reference1d.confined_compression_1d(traj.time, H, HA, K0,
+                                                displacement=reference1d.RampHold(0.05 * H, 2.0))
+    assert np.max(np.abs(plain.stress[after] - ref.stress[after])) > 1e-2 * peak
+
+
+def test_bath_concentration_is_an_experiment_condition(tmp_path):
+    (tmp_path / "e.toml").write_text(
+        '[specimen]\ngeometry = "axisymmetric"\nthickness = "1.5 mm"\nwidth = "3 mm"\n'
+        '[test]\nkind = "confined-compression"\ncontrol = "displacement"\n'
+        'bath_concentration = "150 mM"\n'
+        '[[runs]]\nname = "a"\nprogram = [{ramp = "0.05 mm", over = "1 s"}]\n'
+        '[[runs]]\nname = "b"\nbath_concentration = "0.5 mol/L"\n'
+        'program = [{ramp = "0.05 mm", over = "1 s"}]\n')
+    exp = load_experiment(tmp_path / "e.toml")
+    assert exp.test.options["bath_concentration"] == pytest.approx(0.15)
+    assert exp.runs[0].conditions == {} and exp.runs[1].conditions["bath_concentration"] == pytest.approx(0.5)
+    model = Biphasic("small", ["osmotic"])
+    pr = build_problem(exp.specimen, exp.test, model, MeshOptions(order=1, layers=2))
+    assert pr.pre_swell                       # the default: a free-swelling pre-step
+    pr.configure_run(exp.runs[1])
+    assert model.conditions["bath_concentration"].Get() == pytest.approx(0.5)
+    pr.configure_run(exp.runs[0])
+    assert model.conditions["bath_concentration"].Get() == pytest.approx(0.15)
+    (tmp_path / "bad.toml").write_text((tmp_path / "e.toml").read_text().replace('"0.5 mol/L"', '"-1 mM"'))
+    with pytest.raises(InputError, match="negative"):
+        load_experiment(tmp_path / "bad.toml")
+
+
+def test_donnan_pressure_law_and_its_quadratic_null():
+    # FEBio's form R T (sqrt(cF^2 + bosm^2) - bosm), bosm = 2 c*, cF = phiw0 cF0/(J - phis0)
+    RT = 8.314462618 * 310e-3
+    assert donnan_pressure(1.0, 0.2, 0.2, 0.15, 310) == pytest.approx(RT * (math.hypot(0.2, 0.3) - 0.3))
+    assert donnan_pressure(1.0, 0.2, 0.2, 0.0, 310) == pytest.approx(RT * 0.2)     # pure water
+    small = donnan_pressure(1.0, 1e-3, 0.2, 0.15, 310)
+    assert small == pytest.approx(RT * 1e-6 / 0.6, rel=1e-4)    # ~ c_F0^2: null_order 2
+    params = catalog(["osmotic"])
+    assert params["cF0"].null_order == 2 and params["cF0"].unit == "mol/L"
+    assert _sides(params, {"cF0": 0.0}) == (1,)
+
+
+def _uniaxial_swelling(pi):
+    """The confined column's swollen stretch: sigma_e,zz(l) = pi(l), l = J (uniaxial)."""
+    from scipy.optimize import brentq
+    mu, lam, _ = analytic.lame(E, NU)
+    return brentq(lambda J: (mu * (J * J - 1) + lam * math.log(J)) / J - pi(J), 1.0, 5.0, xtol=1e-15)
+
+
+def test_pre_step_swells_the_plug_freely_and_the_test_starts_from_there():
+    model = Biphasic("finite", ["osmotic"], cF0=CF0)
+    v = model.values
+    pr = build_problem(PLUG, Test("unconfined-compression", "displacement"), model,
+                       MeshOptions(order=2, maxh=0.5))
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0)))
+    sw = pr.swelling
+    pi = lambda j: donnan_pressure(j, CF0, v["phi0"], 0.15, v["osm_T"])     # noqa: E731
+    assert abs(sw.stretch ** 3 - analytic.free_swelling_J(E, NU, pi)) < 1e-6
+    assert abs(sw.force[-1]) < 1e-8 and sw.displacement[-1] < -0.2 and sw.rate < 1e-4
+    traj = integrate(pr, ramp_hold(0.05 * H, 1.0, 1.0), rtol=1e-4)
+    assert traj.delta[0] == 0.0 and traj.delta[-1] == pytest.approx(0.05 * H)   # from the swollen top
+    # the first step starts from equilibrium: a small force, not the jump pi(1) A of J = 1
+    assert abs(traj.force[1]) < 1e-2 * np.max(np.abs(traj.force))
+    # again (same parameters): the pre-step is reused, reset() restores the swollen state
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0)))
+    assert pr.swelling is sw
+
+
+@pytest.mark.parametrize("kinematics", ["finite"])
+def test_pre_step_in_the_confined_chamber_then_equilibrium_from_the_swollen_state(kinematics):
+    model = Biphasic(kinematics, ["osmotic"], cF0=CF0)
+    v = model.values
+    pr = build_problem(PLUG, Test("confined-compression", "displacement"), model,
+                       MeshOptions(order=2, layers=8))
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0)))
+    pi = lambda j: donnan_pressure(j, CF0, v["phi0"], 0.15, v["osm_T"])     # noqa: E731
+    ls = _uniaxial_swelling(pi)
+    assert abs(pr.swelling.stretch - ls) < 1e-6
+    d = 0.1 * H
+    traj = integrate(pr, ramp_hold(d, 2.0, 600.0), rtol=1e-4)
+    eq = analytic.confined_osmotic_stress(1 - (ls - d / H), E, NU, pi)
+    assert abs(traj.force[-1] / AREA - eq) < 1e-4 * eq
+
+
+def test_simulate_writes_the_pre_step_as_its_own_output(tmp_path, capsys):
+    import csv
+    import json
+
+    from ngcart.cli import main
+    (tmp_path / "e.toml").write_text(
+        '[specimen]\ngeometry = "axisymmetric"\nthickness = "1.5 mm"\nwidth = "3 mm"\n'
+        '[test]\nkind = "confined-compression"\ncontrol = "displacement"\n'
+        '[[runs]]\nname = "saline"\nprogram = [{ramp = "0.05 mm", over = "1 s"}, {hold = "5 s"}]\n'
+        '[[runs]]\nname = "hypertonic"\nbath_concentration = "1 mol/L"\n'
+        'program = [{ramp = "0.05 mm", over = "1 s"}, {hold = "5 s"}]\n')
+    (tmp_path / "m.toml").write_text('[model]\nkinematics = "finite"\neffects = ["osmotic"]\n'
+                                     '[parameters]\ncF0 = "0.2 mol/L"\n')
+    out = tmp_path / "r"
+    assert main(["simulate", str(tmp_path / "e.toml"), "--model", str(tmp_path / "m.toml"),
+                 "--out", str(out), "--order", "1", "--quiet"]) == 0
+    with open(out / "swelling.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["run", "time [s]", "displacement [mm]", "force [N]"]
+    runs = json.loads((out / "summary.json").read_text())["runs"]
+    s1, s2 = (r["swelling"]["axial_stretch"] for r in runs)
+    assert s1 > s2 > 1.0                   # a saltier bath screens the charges: less swelling
+    assert runs[0]["swelling"]["platen_displacement_mm"] == pytest.approx(-(s1 - 1) * 1.5)
+
+
+def test_ngcart_effects_lists_the_bath_condition(capsys):
+    from ngcart.cli import main
+    assert main(["effects", "osmotic"]) == 0
+    out = capsys.readouterr().out
+    assert "condition bath_concentration" in out and "0.15 mol/L" in out
+    assert "cF0" in out and "mol/L" in out

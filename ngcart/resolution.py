@@ -43,6 +43,8 @@ _CLOSED = "linear (small strain, Table 1, 0.1 % strain; closed forms)"
 _E = "stiff (the paper's condition E)"
 #: the confined rows: also run on condition D by studies/convergence_stiff.py
 _CLOSED_D = _CLOSED + " and stiff (condition D: finite strain, depth modulus, fibrils)"
+#: the unconfined 1 % row: also run at M = 38, finite strain, 10 % in 2 s (issue 19's edge mesh)
+_CLOSED_M38 = _CLOSED + " and stiff (M = 38, finite strain; studies/unconfined_edge_mesh.py)"
 _STIFF_STUDY = "studies/convergence_stiff.py (condition D, 10 % in 2 s, held to 60 s)"
 
 
@@ -79,15 +81,16 @@ TABLE: tuple[Resolution, ...] = (
     Resolution("confined-compression", "0.1%", None, 3, 1e-5, 24, "the force (or creep) curve",
                "ramp 4.1e-4, creep 8.2e-4 of the peak; condition D 4.6e-4", _VERIFICATION,
                "python studies/verification.py; python studies/convergence_stiff.py", _CLOSED_D),
-    # --- unconfined compression: default mesh min(h, D/2)/4
+    # --- unconfined compression: rows of min(h, D/2)/4, columns graded toward the drained edge
     Resolution("unconfined-compression", "fast", None, 1, 1e-2, None, "the force curve",
-               "axisymmetric 5.6e-3, plane strain 8.9e-3 of the peak", _VERIFICATION,
+               "axisymmetric 3.2e-3, plane strain 4.7e-3 of the peak", _VERIFICATION,
                "python studies/verification.py", _CLOSED),
     Resolution("unconfined-compression", "1%", None, 2, 1e-3, None, "the force curve",
-               "axisymmetric 6.2e-4, plane strain 9.0e-4 of the peak", _VERIFICATION,
-               "python studies/verification.py", _CLOSED),
+               "axisymmetric 6.9e-4, plane strain 9.0e-4 of the peak; M = 38 finite strain 1.1e-4",
+               _VERIFICATION, "python studies/verification.py; python studies/unconfined_edge_mesh.py",
+               _CLOSED_M38),
     Resolution("unconfined-compression", "0.1%", 0.2, 2, 1e-5, None, "the force curve",
-               "axisymmetric 5.1e-5, plane strain 8.2e-5 of the peak", _VERIFICATION,
+               "axisymmetric 6.2e-5, plane strain 9.9e-5 of the peak", _VERIFICATION,
                "python studies/verification.py", _CLOSED),
     # --- stationary indentation: condition E, 10 % in 2 s; errors against hf 0.05 / rtol 3e-4
     Resolution("indentation", "fast", 0.2, 1, 1e-2, None, "peak force and W_p/W",
@@ -233,6 +236,12 @@ def choose(experiment, spec=None, *, accuracy: str | None = None, maxh=None, ord
         elif stiff and r.models == _CLOSED_D and "strain_permeability" in spec.effects:
             note = (f"verified on a linear model and on condition D ({_STIFF_STUDY}), not with "
                     "strain_permeability (condition E closes a confined column's pores)")
+        elif stiff and r.models == _CLOSED_M38:
+            names = [e if isinstance(e, str) else getattr(e, "name", "") for e in spec.effects]
+            other = sorted(set(names) & set(STIFF_EFFECTS) - {"strain_permeability"})
+            note = ("verified on a linear model and at M = 38, finite strain "
+                    "(studies/unconfined_edge_mesh.py)"
+                    + (f"; with {', '.join(other)} its resolution is not measured" if other else ""))
         elif stiff and r.models == _CLOSED_D:
             note = f"verified on a stiff model too: {_STIFF_STUDY}"
         elif not stiff and r.models == _E:

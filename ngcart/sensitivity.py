@@ -67,10 +67,24 @@ class ForwardBank:
                 fm = self._parent.get(kinematics, effects, options).subset(self._indices)
             else:
                 model = Biphasic(kinematics, tuple(effects), options=options)
+                self._fix_mesh(model)
                 fm = ForwardModel(self.experiment, model, self.options, rtol=self.rtol,
                                   newton_tol=self.newton_tol, jit=self.jit, executor=self.executor)
             self._models[key] = fm
         return self._models[key]
+
+    def _fix_mesh(self, model) -> None:
+        """One mesh for every structure: an unconfined mesh graded from the first structure's
+        default values (ngcart.setups.edge_grading), so that the null of a move reproduces the
+        fitted model exactly and the score's difference quotients compare like with like."""
+        if self.experiment.test.kind != "unconfined-compression" or self.options.edge_grading:
+            return
+        import dataclasses
+
+        from .setups import edge_grading
+        e = self.experiment
+        self.options = dataclasses.replace(
+            self.options, edge_grading=edge_grading(e.specimen, e.test, model, self.options, e.runs))
 
     def subset(self, indices) -> "ForwardBank":
         """A bank over the runs ``indices`` of this one (sharing its problems)."""

@@ -32,12 +32,15 @@ CONDITIONS = ("bath_concentration",)
 class MeshOptions:
     """maxh: element size (mm; default thickness/4, and 12 graded layers for confined columns);
     order: Taylor-Hood k (u: k+1, p: k); grading: bottom/top element-size ratio of the column
-    (geometric layers; 100 resolves the drained-surface boundary layer of a 2 s ramp)."""
+    (geometric layers; 100 resolves the drained-surface boundary layer of a 2 s ramp);
+    edge_grading: element-size ratio of an unconfined specimen's columns toward its drained
+    edge (None: from the model's boundary layer, :func:`edge_grading`)."""
 
     maxh: float | None = None
     order: int = 2
     grading: float = 100.0
     layers: int | None = None
+    edge_grading: float | None = None
 
     def check(self):
         if self.maxh is not None and not (self.maxh > 0):
@@ -106,6 +109,18 @@ def drained_layer(model, runs, *, thickness: float, area: float, control: str) -
     return math.sqrt((lam + 2 * mu) * k * tc)
 
 
+def edge_grading(specimen, test, model, options: MeshOptions, runs=()) -> float:
+    """Column-size ratio of an unconfined mesh toward its drained edge: the edge column
+    EDGE_LAYERS boundary-layer thicknesses wide (:func:`drained_layer`), between 1 and 1000.
+    It depends on the model's values when called; a forward bank fixes it once for all its
+    structures, so that a move's null reproduces the fitted model on the same mesh."""
+    h, half = specimen.thickness, specimen.width / 2
+    maxh = options.maxh or min(h, half) / 4
+    area = math.pi * half ** 2 if specimen.geometry == "axisymmetric" else 2 * half
+    layer = drained_layer(model, runs, thickness=h, area=area, control=test.control)
+    return min(max(maxh / (EDGE_LAYERS * layer), 1.0), 1e3)
+
+
 def pre_swells(test, model) -> bool:
     """Whether every run starts with the free-swelling pre-step (ngcart.solver.swelling): a
     swelling effect in the model and ``[test] swelling = "pre-step"``, except for indentation."""
@@ -137,9 +152,7 @@ def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *
         half = specimen.width / 2
         maxh = options.maxh or min(h, half) / 4
         check_size(triangle_dofs(half * h / maxh ** 2, options.order))
-        area = math.pi * half ** 2 if axi else 2 * half
-        layer = drained_layer(model, runs, thickness=h, area=area, control=test.control)
-        ratio = min(max(maxh / (EDGE_LAYERS * layer), 1.0), 1e3)
+        ratio = options.edge_grading or edge_grading(specimen, test, model, options, runs)
         if axi:
             mesh = geometries.plug(half, h, maxh=maxh, quads=True, edge_grading=ratio)
             bnd = Boundaries(fix_x="axis", fix_y="bottom", drained="right")

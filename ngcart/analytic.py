@@ -612,3 +612,34 @@ def confined_osmotic_stress(strain, E, nu, pressure, *, finite=True):
     J = 1.0 - np.asarray(strain, float)
     se = (mu * (J ** 2 - 1) + lam * np.log(J)) / J if finite else (lam + 2 * mu) * (J - 1)
     return _out(np.asarray(pressure(J), float) - se)
+
+
+def confined_osmotic_layers(mean_stretch, E, nu, pressure, *, finite=True, nodes=48):
+    """Equilibrium platen stress (compressive, MPa) of a confined column whose swelling pressure
+    depends on depth, ``pressure(J, x)`` (x the normalised depth, e.g. the ``osmotic`` effect's
+    c_F0(x)).  At equilibrium p = 0 and the layers are in series: every layer carries the same
+    stress  sigma = pi(J(x), x) - sigma_e,zz(J(x))  (uniaxial stretch J(x); sigma_e,zz as in
+    :func:`confined_osmotic_stress`), and the stretches average to the column's
+    ``mean_stretch`` = int_0^1 J(x) dx (1 - strain from the reference state; the swollen stretch
+    minus d/h after a pre-step).  sigma is the root of that mean (monotone in sigma); the depth
+    integral is a ``nodes``-point Gauss-Legendre rule (J(x) is analytic in x).  Returns
+    (sigma, x nodes, J at the nodes)."""
+    mu, lam, _ = lame(E, nu)
+    xg, wg = np.polynomial.legendre.leggauss(nodes)
+    xg, wg = 0.5 * (xg + 1), 0.5 * wg
+
+    def se(J):
+        return (mu * (J * J - 1) + lam * math.log(J)) / J if finite else (lam + 2 * mu) * (J - 1)
+
+    def layer(sigma, x):
+        return brentq(lambda J: float(pressure(J, x)) - se(J) - sigma, 0.25, 20.0, xtol=1e-15, rtol=1e-15)
+
+    def mean(sigma):
+        return sum(w * layer(sigma, x) for x, w in zip(xg, wg)) - float(mean_stretch)
+    lo, hi = -1.0, 1.0
+    while mean(lo) < 0:
+        lo *= 2
+    while mean(hi) > 0:
+        hi *= 2
+    sigma = brentq(mean, lo, hi, xtol=1e-15, rtol=1e-14)
+    return sigma, xg, np.array([layer(sigma, x) for x in xg])

@@ -188,3 +188,92 @@ def test_ngcart_effects_lists_the_bath_condition(capsys):
     out = capsys.readouterr().out
     assert "condition bath_concentration" in out and "0.15 mol/L" in out
     assert "cF0" in out and "mol/L" in out
+
+
+# -- depth-dependent fixed charge c_F0(x) = c_F0 (1 + g (2x - 1)) -----------------------------
+def _graded_pi(v, g, bath=0.15):
+    from ngcart.effects.osmotic import local_charge
+    return lambda J, x: donnan_pressure(J, local_charge(CF0, g, x), v["phi0"], bath, v["osm_T"])
+
+
+@pytest.mark.parametrize("kinematics,g", [("finite", 0.8), ("small", -0.5)])
+def test_graded_charge_confined_equilibrium_matches_the_layers_in_series(kinematics, g):
+    """Layers in series carry one stress sigma = pi(J(x), x) - sigma_e,zz(J(x)), mean J = 0.95
+    (analytic.confined_osmotic_layers, 48 Gauss points in depth); tolerance 1e-4 relative."""
+    model = Biphasic(kinematics, ["osmotic"], cF0=CF0, cF0_grad=g)
+    v = model.values
+    pr = build_problem(PLUG, Test("confined-compression", "displacement", {"swelling": "none"}),
+                       model, MeshOptions(order=2, layers=8))
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0)))
+    traj = integrate(pr, ramp_hold(0.05 * H, 2.0, 3000.0), rtol=1e-4)   # ~20 h^2/(H_A k0)
+    finite = kinematics == "finite"
+    eq, x, J = analytic.confined_osmotic_layers(0.95, E, NU, _graded_pi(v, g), finite=finite)
+    assert abs(traj.force[-1] / AREA - eq) < 1e-4 * abs(eq)
+    # the local stretch J(x) = 1 + du_y/dy at the Gauss depths: a pointwise derivative of the P3
+    # displacement on 8 layers (measured 1.2e-4 / 8.6e-5; tolerance 5e-4)
+    w = H / 8
+    Jfe = np.array([1 + pr.displacement.Deriv()(pr.mesh(w / 2, H * (1 - xi)))[3] for xi in x])
+    assert np.max(np.abs(Jfe - J)) < 5e-4
+    # the layers strain unevenly (more charge, more swelling): J varies by > 100x the tolerance
+    assert np.sign(J[-1] - J[0]) == np.sign(g) and abs(J[-1] - J[0]) > 1e-2
+    # the total stress changes only at second order (c_F0 is the depth mean): still > 10x the tolerance
+    homog = analytic.confined_osmotic_stress(0.05, E, NU, lambda j: _graded_pi(v, 0.0)(j, 0.5),
+                                             finite=finite)
+    assert abs(homog - eq) > 1e-3 * abs(eq)
+
+
+def test_graded_charge_pre_step_swells_each_layer_to_its_own_balance():
+    """Confined pre-step: zero stress in every layer, sigma_e,zz(J(x)) = pi(J(x), x), so the
+    swollen stretch is int_0^1 J(x) dx (tolerance 1e-6); then 10 % from the swollen state."""
+    g = 0.6
+    model = Biphasic("finite", ["osmotic"], cF0=CF0, cF0_grad=g)
+    v = model.values
+    pr = build_problem(PLUG, Test("confined-compression", "displacement"), model,
+                       MeshOptions(order=2, layers=8))
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0)))
+    pi = _graded_pi(v, g)
+    # the swollen mean stretch: the mean at which the equilibrium stress is zero
+    from scipy.optimize import brentq
+    ls = brentq(lambda m: analytic.confined_osmotic_layers(m, E, NU, pi)[0], 1.0, 3.0, xtol=1e-13)
+    assert abs(pr.swelling.stretch - ls) < 1e-6
+    assert abs(pr.swelling.stretch - _uniaxial_swelling(lambda j: pi(j, 0.5))) > 1e-3
+    d = 0.1 * H
+    traj = integrate(pr, ramp_hold(d, 2.0, 3000.0), rtol=1e-4)
+    eq = analytic.confined_osmotic_layers(ls - d / H, E, NU, pi)[0]
+    assert abs(traj.force[-1] / AREA - eq) < 1e-4 * eq
+
+
+def test_graded_charge_is_a_raise_order_move_of_the_loop():
+    """Once osmotic is in a fit, the loop offers its depth gradient (from the null 0, two-sided)."""
+    import types
+
+    from ngcart.moves import moves_for
+    params = catalog(["osmotic"])
+    assert params["cF0_grad"].null == 0.0 and params["cF0_grad"].bounds == (-1.0, 1.0)
+    assert params["cF0_grad"].role == "order" and params["cF0_grad"].fixed
+    fit = types.SimpleNamespace(effects=("osmotic",), options={}, free=("E", "k0", "cF0"),
+                                values={n: p.default for n, p in params.items()}, experiment=None)
+    moves = [m for m in moves_for(fit, candidates=["osmotic"]) if m.kind == "raise-order"]
+    assert len(moves) == 1 and moves[0].tested == ("cF0_grad",)
+    assert moves[0].null == {"cF0_grad": 0.0} and moves[0].sides == (0,)
+    assert "depth gradient" in moves[0].name
+    # the flory-huggins form has no fixed charge, so no gradient
+    fh = catalog(["osmotic"], {"osmotic": {"form": "flory-huggins"}})
+    assert "cF0_grad" not in fh
+
+
+def test_graded_charge_null_and_sensitivity_on_a_fixed_grid():
+    """g = 0 reproduces the homogeneous model exactly; the force leaves it linearly in g (the
+    score test's first-order column): f(+h) - f(0) = -(f(-h) - f(0)) to O(h^2)."""
+    grid = np.array([0.0, 0.05, 0.2, 0.5, 1.0, 1.5, 2.0, 3.0])
+    hist = ramp_hold(0.05 * H, 1.0, 2.0)
+
+    def force(**kw):
+        m = Biphasic("finite", ["osmotic"], cF0=CF0, **kw)
+        return run(m, hist, times=grid, layers=6, order=1)[1].force
+    f0 = force()
+    fz, fp, fm = force(cF0_grad=0.0), force(cF0_grad=1e-3), force(cF0_grad=-1e-3)
+    assert np.max(np.abs(fz - f0)) == 0.0
+    dp, dm = fp - f0, fm - f0
+    assert np.max(np.abs(dp)) > 1e-6 * np.max(np.abs(f0))
+    assert np.max(np.abs(dp + dm)) < 1e-2 * np.max(np.abs(dp))

@@ -4,10 +4,19 @@ Form ``donnan`` (default; ideal Donnan equilibrium, Lai, Hou & Mow 1991, J Biome
 FEBio's ``Donnan equilibrium`` material with bosm = 2 c*, Phi = 1): the proteoglycans' fixed
 charge c_F (mEq per litre of interstitial fluid) follows the solid's volume,
 
-    c_F = c_F0 (1 - phi0)/(J - phi0),
+    c_F = c_F0(x) (1 - phi0)/(J - phi0),
     pi  = R T (sqrt(c_F^2 + 4 c*^2) - 2 c*),
 
 with c* the concentration of the (1:1 salt) bath, R T in MPa L/mol (R = 8.314 J/(mol K)).
+Depth dependence (``cF0_grad`` = g, dimensionless, in [-1, 1], null 0 = homogeneous): the
+reference fixed charge is linear in the normalised depth x (0 at the articular surface, 1 at
+the bone),
+
+    c_F0(x) = c_F0 (1 + g (2 x - 1)),
+
+so c_F0 stays the depth mean and c_F0(x) >= 0 (g > 0: more charge in the deep zone, where the
+proteoglycans concentrate).  Its role is "order" (the first Legendre term of c_F0(x), raised by
+the loop once the effect is in the model).
 
 Form ``flory-huggins`` (polymer-solvent mixing, Flory 1953; as ucompress' hydrogel model), with
 the solid fraction phi = phi0/J of the current volume:
@@ -33,7 +42,8 @@ added to the solid energy (hook ``energy``), so the tangent is exact and symmetr
 (small strain: J = 1 + tr eps, the same law, nonlinear in tr eps).  At J = 1 the solid carries
 the pre-stress pi(1) unless the specimen is let swell first (the free-swelling pre-step of a run).
 
-Parameters: c_F0 (``cF0``, mol/L = mEq/mL for univalent charges; null 0) and Pi_m
+Parameters: c_F0 (``cF0``, mol/L = mEq/mL for univalent charges; null 0), its depth gradient
+(``cF0_grad``, null 0) and Pi_m
 (``fh_modulus``, null 0) switch the forms on; phi0 (``phi0``, solid volume fraction of the
 reference state, 0.2), chi (``fh_chi``) and the temperature (``osm_T``, K) are fixed inputs.  The
 bath concentration c* is an experiment condition, not a material parameter: ``[test]
@@ -47,7 +57,8 @@ the null quadratically, so the loop's score test of adding the effect is taken i
 Checks (tests/test_effects_osmotic.py): free swelling of an unconstrained plug, J from
 sigma_e(J) = pi(J) (closed form, ``ngcart.analytic.free_swelling_J``); confined equilibrium
 stress pi(J) - sigma_e,zz(J); transient confined compression against
-``ngcart.reference1d.confined_compression_1d(osmotic=...)``.
+``ngcart.reference1d.confined_compression_1d(osmotic=...)``; with a depth gradient, the
+confined equilibrium of the layers in series (``ngcart.analytic.confined_osmotic_layers``).
 
 Source: Lai, Hou & Mow 1991 (J Biomech Eng 113:245); FEBio FEDonnanEquilibrium (Ateshian);
 Flory 1953 (Principles of Polymer Chemistry, ch. XII); ucompress (Hennessy et al.).
@@ -79,6 +90,12 @@ def donnan_pressure(J, cF0, phi0, bath, T):
     return rt(T) * (np.sqrt(cF ** 2 + 4 * bath ** 2) - 2 * bath)
 
 
+def local_charge(cF0, grad, depth):
+    """c_F0(x) = c_F0 (1 + g (2 x - 1)) at the normalised depth x (floats or numpy)."""
+    import numpy as np
+    return cF0 * (1 + grad * (2 * np.asarray(depth, float) - 1))
+
+
 def flory_huggins_pressure(J, modulus, phi0, chi):
     """pi(J) of the Flory-Huggins mixing law (MPa; floats or numpy)."""
     import numpy as np
@@ -90,7 +107,8 @@ def flory_huggins_pressure(J, modulus, phi0, chi):
 class Osmotic(Effect):
     """Osmotic swelling pressure, sigma = -p I - pi(J) I + sigma_e: Donnan pi = R T (sqrt(c_F^2 + 4 c*^2) - 2 c*) or Flory-Huggins.
 
-    c_F = c_F0 (1 - phi0)/(J - phi0) (cF0 null 0); c* the bath concentration (experiment
+    c_F = c_F0 (1 + g (2x - 1)) (1 - phi0)/(J - phi0) (cF0 null 0; depth gradient g = cF0_grad,
+    null 0); c* the bath concentration (experiment
     condition bath_concentration); form "flory-huggins": pi = Pi_m (-ln(1 - phi) - phi - chi phi^2),
     phi = phi0/J (fh_modulus null 0).  p is the pressure above the osmotic level (drives Darcy).
     """
@@ -99,6 +117,9 @@ class Osmotic(Effect):
     params = (
         Param("cF0", 0.2, "concentration", (0.0, 2.0), null=0.0, null_order=2,
               description="fixed-charge density per fluid volume at the reference state (mEq/mL)"),
+        Param("cF0_grad", 0.0, "dimensionless", (-1.0, 1.0), null=0.0, role="order", order=1,
+              fixed=True, label="a depth gradient of the fixed charge",
+              description="c_F0(x) = c_F0 (1 + g (2x - 1)), x the depth (0 surface, 1 bone)"),
         Param("phi0", 0.2, "dimensionless", (0.01, 0.9), fixed=True,
               description="solid volume fraction at the reference state"),
         Param("osm_T", 310.0, "temperature", (1.0, 1000.0), fixed=True,
@@ -108,7 +129,7 @@ class Osmotic(Effect):
         Param("fh_chi", 0.55, "dimensionless", (-2.0, 2.0), fixed=True,
               description="Flory-Huggins form: polymer-solvent interaction parameter chi"),
     )
-    forms = {"donnan": ("cF0", "phi0", "osm_T"), "flory-huggins": ("fh_modulus", "phi0", "fh_chi")}
+    forms = {"donnan": ("cF0", "cF0_grad", "phi0", "osm_T"), "flory-huggins": ("fh_modulus", "phi0", "fh_chi")}
     addable_forms = ("donnan",)
     options = {"form": 'osmotic law: "donnan" (ideal Donnan, default) or "flory-huggins"'}
     conditions = {"bath_concentration": ("concentration", BATH_DEFAULT,
@@ -141,7 +162,7 @@ class Osmotic(Effect):
                 d = IfPos(s - phi0 - _FLOOR, s - phi0, _FLOOR)
                 return s * log(s) - d * log(d) - phi0 * log(s) + chi * phi0 * phi0 / s
             return -P["fh_modulus"] * (H(J) - H(1.0 + 0 * J))
-        a = P["cF0"] * (1 - phi0)
+        a = P["cF0"] * (1 + P["cF0_grad"] * (2 * ctx.depth - 1)) * (1 - phi0)
         b = 2 * ctx.conditions["bath_concentration"]
 
         def G(x):
@@ -151,11 +172,13 @@ class Osmotic(Effect):
         x = IfPos(J - phi0 - _FLOOR, J - phi0, _FLOOR)
         return -rt(P["osm_T"]) * (G(x) - G(1 - phi0 + 0 * J))
 
-    def pressure(self, values: dict, J, bath: float = BATH_DEFAULT):
-        """pi(J) (MPa, numpy) of this form at parameter ``values`` (internal units)."""
+    def pressure(self, values: dict, J, bath: float = BATH_DEFAULT, depth=0.5):
+        """pi(J) (MPa, numpy) of this form at parameter ``values`` (internal units), at the
+        normalised ``depth`` (the Donnan form's c_F0(x))."""
         if self.form == "flory-huggins":
             return flory_huggins_pressure(J, values["fh_modulus"], values["phi0"], values["fh_chi"])
-        return donnan_pressure(J, values["cF0"], values["phi0"], bath, values["osm_T"])
+        return donnan_pressure(J, local_charge(values["cF0"], values.get("cF0_grad", 0.0), depth),
+                               values["phi0"], bath, values["osm_T"])
 
     def __repr__(self):
         return f"Osmotic(form={self.form!r})"

@@ -213,3 +213,102 @@ def test_recruitment_stress_law():
     assert recruitment_stress(0.05, K, 0.02, "linear") == pytest.approx(K * (0.05 - 0.02 / 3))
     with pytest.raises(InputError, match="distribution"):
         Fibrils(form="recruitment", distribution="gauss")
+
+
+# -- distributed form: a continuous in-plane distribution of fibre angles ----------------------
+def _von_mises_mean(f, kappa, theta0, points=None):
+    """int_0^pi rho(theta) f(theta) dtheta with rho = exp(kappa cos 2(theta - theta0))/(pi I0):
+    scipy.integrate.quad of the continuous density (independent of the midpoint rule)."""
+    from scipy.integrate import quad
+    rho = lambda t: np.exp(kappa * np.cos(2 * (t - theta0)))          # noqa: E731
+    kw = dict(epsabs=1e-15, epsrel=1e-13, limit=200)
+    num = quad(lambda t: rho(t) * f(t), 0.0, np.pi, points=points, **kw)[0]
+    return num / quad(rho, 0.0, np.pi, **kw)[0]
+
+
+def _distributed(kinematics, kappa, plane, mean_angle, eps=0.1):
+    model = Biphasic(kinematics, ["fibrils"], options={"fibrils": {
+        "form": "distributed", "plane": plane, "mean_angle": mean_angle}},
+        K=K, fibre_kappa=kappa, k0=K0 * 1e4)
+    return run(model, ramp_hold(eps * H, 1.0, 5.0), "unconfined-compression", order=1, maxh=0.75,
+               specimen=STRIP)[1].force[-1] / D
+
+
+@pytest.mark.parametrize("kappa,mean_angle", [(2.0, 30.0), (0.0, 0.0), (6.0, 80.0)])
+def test_distributed_fibres_drained_plane_strain_equilibrium_matches_the_angle_integral(kappa, mean_angle):
+    """Drained plane-strain strip, 10 %, finite strain, fibres in the x-z plane (z: the strip's
+    zero-strain direction): every fibre stretched, e(theta) = sqrt(l^2 cos^2 + sin^2) - 1.
+    Lateral balance mu (l^2 - 1) + lam ln J + l dpsi_f/dl = 0 (J = 0.9 l), platen stress
+    -(mu (0.9 - 1/0.9) + lam ln J/0.9); dpsi_f/dl by quad over theta.  Tolerance 1e-6."""
+    from scipy.optimize import brentq
+
+    from effects_support import LAM
+    ly, th0 = 0.9, np.radians(mean_angle)
+
+    def dpsi(lx):
+        def f(t):
+            q = lx ** 2 * np.cos(t) ** 2 + np.sin(t) ** 2
+            return (np.sqrt(q) - 1) * lx * np.cos(t) ** 2 / np.sqrt(q)
+        return K * _von_mises_mean(f, kappa, th0)
+    lx = brentq(lambda l: MU * (l * l - 1) + LAM * np.log(l * ly) + l * dpsi(l), 1.0, 1.2, xtol=1e-15)
+    want = -(MU * (ly - 1 / ly) + LAM * np.log(lx * ly) / ly)
+    got = _distributed("finite", kappa, ["x", "hoop"], mean_angle)
+    assert abs(got - want) < 1e-6 * want
+    # the distribution matters: fibres along z (theta0 = 90) would carry almost nothing
+    if kappa == 6.0:
+        lx_iso = brentq(lambda l: MU * (l * l - 1) + LAM * np.log(l * ly), 1.0, 1.2, xtol=1e-15)
+        assert abs(-(MU * (ly - 1 / ly) + LAM * np.log(lx_iso * ly) / ly) - want) > 1e-3 * want
+
+
+def test_distributed_fibres_tension_only_in_the_loaded_plane():
+    """Fibres in the x-y plane of a drained strip, small strain, 10 %: e(theta) = e_x cos^2 +
+    e_y sin^2 is negative near the compression axis, and those fibres carry nothing.  Against the
+    continuous integral (quad with the kink angles as break points) the midpoint rule of N = 32
+    angles is O(h^2) at the kink: tolerance 2e-4 (measured 3.5e-5); against the same rule summed
+    in numpy (a check of the assembly), 1e-9."""
+    from scipy.optimize import brentq
+
+    from effects_support import LAM
+    from ngcart.effects.fibrils import angle_rule
+    kappa, th0, ey = 1.5, 0.0, -0.1      # symmetric about x: no shear coupling, a homogeneous state
+    theta, c = angle_rule(32, 0.0)
+    w = np.exp(kappa * (c - 1))
+
+    def fibre(ex, rule):
+        """K <e>_+ times cos^2, sin^2, averaged over the angles (continuous or the rule)."""
+        def e(t):
+            return max(ex * np.cos(t) ** 2 + ey * np.sin(t) ** 2, 0.0)
+        if rule == "continuous":
+            tc = np.arctan(np.sqrt(ex / -ey))
+            return [K * _von_mises_mean(lambda t: e(t) * g(t) ** 2, kappa, th0, points=[tc, np.pi - tc])
+                    for g in (np.cos, np.sin)]
+        return [K * float(np.sum(w * np.array([e(t) * g(t) ** 2 for t in theta])) / np.sum(w))
+                for g in (np.cos, np.sin)]
+
+    def platen(rule):
+        if rule == "none":
+            ex = -LAM * ey / (LAM + 2 * MU)
+            return -(LAM * ex + (LAM + 2 * MU) * ey)
+        ex = brentq(lambda ex: (LAM + 2 * MU) * ex + LAM * ey + fibre(ex, rule)[0], 1e-6, 0.1, xtol=1e-15)
+        return -(LAM * ex + (LAM + 2 * MU) * ey + fibre(ex, rule)[1])
+
+    got = _distributed("small", kappa, ["x", "y"], 0.0)
+    assert abs(got - platen("continuous")) < 2e-4 * got
+    assert abs(got - platen("rule")) < 1e-9 * got
+    # the fibres matter: without them the platen stress is lower by > 10x the tolerance (1.3e-2)
+    assert got - platen("none") > 5e-3 * got
+
+
+def test_distributed_form_options():
+    fib = Fibrils(form="distributed", plane=["x", [0, 1, 1]], mean_angle=45, angles=16)
+    vectors, c = fib.fibre_vectors()
+    assert len(vectors) == 16 and np.allclose([np.linalg.norm(v) for v in vectors], 1.0)
+    assert np.allclose([v[1] for v in vectors], [v[2] for v in vectors])   # in the plane x, (y+z)/sqrt2
+    assert fib.options_dict() == {"form": "distributed", "plane": ["x", [0, 1, 1]],
+                                  "mean_angle": 45.0, "angles": 16}
+    with pytest.raises(InputError, match="parallel"):
+        Fibrils(form="distributed", plane=["x", "r"])
+    with pytest.raises(InputError, match="angles"):
+        Fibrils(form="distributed", angles=2.5)
+    with pytest.raises(InputError, match="directions"):
+        Fibrils(form="distributed", directions=["x"])

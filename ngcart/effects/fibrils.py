@@ -61,6 +61,27 @@ fibres engage first).  Beyond e_r the law is linear, s = K (e - mean slack strai
 (null, role "form") is the linear law.  Checked against the numerical integral of s(e) in
 drained unconfined equilibrium (tests/test_effects_fibrils.py).
 
+Form ``distributed`` (a continuous in-plane distribution: fibres of every angle theta in the
+plane of two directions p1, p2 (option ``plane``, default ["x", "hoop"]: the plane parallel to
+the articular surface in a plug), a(theta) = cos theta p1 + sin theta p2, each tension-only and
+linear in its own strain, with a von Mises (axial, pi-periodic) density of angles about the mean
+direction theta0 (option ``mean_angle``, degrees from p1 toward p2; default 0):
+
+    psi_f = K int_0^pi rho(theta) 1/2 <e(theta)>_+^2 dtheta,
+    rho(theta) = exp(kappa cos 2(theta - theta0)) / (pi I0(kappa)),
+
+kappa = ``fibre_kappa`` (0: uniform; fixed, role "shape": releasable by the loop).  The angle
+integral is the N-point midpoint rule (option ``angles``, default 32) with the weights normalised
+to sum 1 (exact for the uniform density; spectrally accurate where every fibre of the plane is
+stretched, e.g. the horizontal plane of a compressed plug: e(theta) is then a trigonometric
+polynomial of degree 2 in theta; where the plane holds compressed fibres, the tension-only kink
+limits the rule to about O(h^2): 1.6e-4 of the fibre energy at N = 32, kappa = 2, e_y/e_x = -2;
+3.5e-5 of the platen stress of the drained strip in tests/test_effects_fibrils.py).  A mean
+direction off the axes of a loaded plane couples shear and normal strains (the fibre stress has
+a shear part), so such a specimen deforms inhomogeneously.  K is the modulus of the whole distribution: with every fibre at
+the same strain e, psi_f = K e^2/2, one family's energy.  The discrete ``directions`` are not
+used in this form.
+
 Checks (tests/test_effects_fibrils.py): unconfined compression of a plug matches the transversely
 isotropic closed form with E_f = K (instantaneous modulus 3 mu + K/2, equilibrium
 H_A - 2 lam^2/(2 lam + 2 mu + K)); in confined compression the lateral strain is zero and the
@@ -77,7 +98,8 @@ mesh independent), so a fitted K is a continuum modulus.
 
 Source: the seed paper, Sec. 2.4, Fig. 4, Table 1; recruitment: Shah, Hukins & Vogel 1977,
 Hurschler, Loitz-Ramage & Vanderby 1997 (J Biomech Eng 119:392), as in ucompress' fibre
-options; Soulhat, Buschmann & Shirazi-Adl 1999
+options; continuous distribution: Lanir 1983 (J Biomech 16:1), Gasser, Ogden & Holzapfel 2006
+(J R Soc Interface 3:15; von Mises density), Federico & Herzog 2008; Soulhat, Buschmann & Shirazi-Adl 1999
 (J Biomech Eng 121:340); Li et al. 1999 (Clin Biomech 14:673).
 """
 from __future__ import annotations
@@ -95,6 +117,9 @@ DIRECTIONS = {"x": (1.0, 0.0, 0.0), "r": (1.0, 0.0, 0.0), "radial": (1.0, 0.0, 0
               "y": (0.0, 1.0, 0.0), "vertical": (0.0, 1.0, 0.0),
               "z": (0.0, 0.0, 1.0), "hoop": (0.0, 0.0, 1.0), "theta": (0.0, 0.0, 1.0)}
 DEFAULT_DIRECTIONS = ("x", "y", "hoop")
+#: the distributed form's fibre plane and angle points
+DEFAULT_PLANE = ("x", "hoop")
+DEFAULT_ANGLES = 32
 
 
 def unit_direction(d) -> tuple[float, float, float]:
@@ -202,13 +227,31 @@ def recruitment_stress(e, K, er, distribution: str = "uniform"):
     return K * (e * G(0) - er * G(1))
 
 
+def angle_rule(angles: int, mean_angle_deg: float = 0.0):
+    """Angles theta_i = theta0 + (i + 1/2) pi/N (radians) of the distributed form's midpoint rule,
+    and c_i = cos 2(theta_i - theta0) = cos((2i + 1) pi/N), on which its weights depend."""
+    import numpy as np
+    i = np.arange(angles)
+    return math.radians(mean_angle_deg) + (i + 0.5) * math.pi / angles, np.cos((2 * i + 1) * math.pi / angles)
+
+
+def _int_option(value, name: str, lo: int, hi: int, fix: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) \
+            or not lo <= value <= hi:
+        raise InputError(f"{name} {value!r} is not a whole number in [{lo}, {hi}]",
+                         where=f"[model.fibrils] {name}", fix=fix)
+    return int(value)
+
+
 @register
 class Fibrils(Effect):
     """Tension-only fibrils psi = K/2 sum_a <e_a>_+^2, e_a = a.eps.a or |F a| - 1 [paper Fig. 4, Table 1].
 
     K: fibre modulus (null 0); option directions (default x, y, hoop: horizontal = radial and
     hoop in a plug, plus vertical); option smoothing w (default 0: <e>_+ sharp; else
-    (e + sqrt(e^2 + w^2))/2, see the module docstring).
+    (e + sqrt(e^2 + w^2))/2, see the module docstring); forms toe, recruitment, and distributed
+    (psi_f = K int rho(theta) <e(theta)>_+^2/2 dtheta over the fibre angles in a plane, von Mises
+    rho with concentration fibre_kappa).
     """
 
     name = "fibrils"
@@ -221,22 +264,34 @@ class Fibrils(Effect):
         Param("fibre_recruit", 0.0, "dimensionless", (0.0, 0.3), null=0.0, role="form", fixed=True,
               label="gradual recruitment of the fibres",
               description="recruitment form: largest slack strain e_r (0: all fibres engaged at once)"),
+        Param("fibre_kappa", 0.0, "dimensionless", (0.0, 10.0), fixed=True, role="shape",
+              label="release the concentration of the fibre angles",
+              description="distributed form: von Mises concentration kappa of the in-plane "
+                          "fibre angles (0: uniform)"),
     )
-    forms = {"linear": ("K",), "toe": ("K", "fibre_toe"), "recruitment": ("K", "fibre_recruit")}
+    forms = {"linear": ("K",), "toe": ("K", "fibre_toe"), "recruitment": ("K", "fibre_recruit"),
+             "distributed": ("K", "fibre_kappa")}
     addable_forms = ("linear",)
     linear = False
     options = {"directions": 'fibre directions: names ("x", "y", "hoop"/"z") or vectors; '
                              'default ["x", "y", "hoop"]',
                "smoothing": "strain width w of the smoothed switch (e + sqrt(e^2 + w^2))/2; "
                             "default 0 (the paper's sharp tension-only law)",
-               "form": '"linear" (default), "toe" (power-law toe region up to fibre_toe) or '
-                       '"recruitment" (slack strains spread over [0, fibre_recruit])',
+               "form": '"linear" (default), "toe" (power-law toe region up to fibre_toe), '
+                       '"recruitment" (slack strains spread over [0, fibre_recruit]) or '
+                       '"distributed" (fibres of every angle in a plane, von Mises density)',
                "toe_exponent": "exponent beta of the toe's stress (e/e_t)^beta; default 2",
                "distribution": 'recruitment form: density of the slack strains, "uniform" '
-                               '(default), "triangular" or "linear" (decreasing)'}
+                               '(default), "triangular" or "linear" (decreasing)',
+               "plane": 'distributed form: two directions spanning the fibre plane; default '
+                        '["x", "hoop"] (parallel to the articular surface)',
+               "mean_angle": "distributed form: mean fibre angle theta0 in degrees, from the "
+                             "plane's first direction toward its second; default 0",
+               "angles": "distributed form: points N of the angle quadrature; default 32"}
 
     def __init__(self, directions=DEFAULT_DIRECTIONS, smoothing: float = 0.0, form: str | None = None,
-                 toe_exponent: float = 2.0, distribution: str = "uniform"):
+                 toe_exponent: float = 2.0, distribution: str = "uniform", plane=DEFAULT_PLANE,
+                 mean_angle: float = 0.0, angles: int = DEFAULT_ANGLES):
         if isinstance(directions, str) or not len(directions):
             raise InputError(f"directions must be a non-empty list, got {directions!r}",
                              where="directions", fix='write directions = ["x", "y", "hoop"]')
@@ -257,6 +312,41 @@ class Fibrils(Effect):
                              where="[model.fibrils] distribution",
                              fix="use " + " or ".join(f'"{d}"' for d in DISTRIBUTIONS))
         self.distribution = distribution
+        self._init_plane(plane, mean_angle, angles)
+
+    def _init_plane(self, plane, mean_angle, angles):
+        """The distributed form's options: an orthonormal plane basis (p1, p2), theta0, N."""
+        if isinstance(plane, str) or len(plane) != 2:
+            raise InputError(f"plane must be two directions, got {plane!r}", where="[model.fibrils] plane",
+                             fix='write plane = ["x", "hoop"]')
+        self.plane = tuple(plane)
+        p1, p2 = (unit_direction(d) for d in plane)
+        dot = sum(a * b for a, b in zip(p1, p2))
+        q = [b - dot * a for a, b in zip(p1, p2)]
+        n = math.sqrt(sum(c * c for c in q))
+        if n < 1e-8:
+            raise InputError(f"the plane directions {plane!r} are parallel", where="[model.fibrils] plane",
+                             fix='give two different directions, e.g. ["x", "hoop"]')
+        self.plane_basis = (p1, tuple(c / n for c in q))
+        try:
+            self.mean_angle = float(mean_angle)
+        except (TypeError, ValueError):
+            self.mean_angle = math.nan
+        if not math.isfinite(self.mean_angle):
+            raise InputError(f"mean_angle {mean_angle!r} is not a number (degrees)",
+                             where="[model.fibrils] mean_angle", fix="write e.g. mean_angle = 30")
+        self.angles = _int_option(angles, "angles", 4, 512, "use e.g. angles = 32")
+        if self.form == "distributed" and self.directions != DEFAULT_DIRECTIONS:
+            raise InputError("the distributed form does not use directions",
+                             where="[model.fibrils] directions",
+                             fix='remove directions; give the fibre plane, e.g. plane = ["x", "hoop"]')
+
+    def fibre_vectors(self):
+        """The distributed form's unit fibre vectors a(theta_i) (3-tuples) and the c_i of
+        :func:`angle_rule`."""
+        theta, c = angle_rule(self.angles, self.mean_angle)
+        p1, p2 = self.plane_basis
+        return [tuple(math.cos(t) * a + math.sin(t) * b for a, b in zip(p1, p2)) for t in theta], c
 
     def options_dict(self) -> dict:
         out = super().options_dict()
@@ -268,6 +358,12 @@ class Fibrils(Effect):
             out["toe_exponent"] = self.toe_exponent
         if self.distribution != "uniform":
             out["distribution"] = self.distribution
+        if self.plane != DEFAULT_PLANE:
+            out["plane"] = [d if isinstance(d, str) else list(d) for d in self.plane]
+        if self.mean_angle != 0.0:
+            out["mean_angle"] = self.mean_angle
+        if self.angles != DEFAULT_ANGLES:
+            out["angles"] = self.angles
         return out
 
     def match_form(self, values: dict, form: str) -> tuple[dict, bool]:
@@ -287,6 +383,8 @@ class Fibrils(Effect):
 
     def energy(self, kin, ctx):
         K = ctx.P["K"]
+        if self.form == "distributed":
+            return K * self.distributed_energy(kin, ctx.P["fibre_kappa"])
         psi = 0
         for a in self.vectors:
             e = self.tension(kin.fibre_strain(CF(a)))
@@ -297,6 +395,17 @@ class Fibrils(Effect):
             else:
                 psi = psi + 0.5 * e ** 2
         return K * psi
+
+    def distributed_energy(self, kin, kappa):
+        """psi_f / K of the distributed form: sum_i w_i <e(theta_i)>_+^2 / 2, with the von Mises
+        weights w_i = exp(kappa (c_i - 1)) / sum_j exp(kappa (c_j - 1)) (no overflow)."""
+        vectors, c = self.fibre_vectors()
+        raw = [exp(kappa * (float(ci) - 1.0)) for ci in c]
+        total = sum(raw[1:], raw[0])
+        psi = 0
+        for a, r in zip(vectors, raw):
+            psi = psi + r * 0.5 * self.tension(kin.fibre_strain(CF(a))) ** 2
+        return psi / total
 
     def recruitment_energy(self, e, er):
         """psi_a / K of the recruitment form for the tension part e >= 0 (module doc):
@@ -319,4 +428,5 @@ class Fibrils(Effect):
         extra = f", smoothing={self.smoothing!r}" if self.smoothing else ""
         extra += f", form={self.form!r}" if self.form != "linear" else ""
         extra += f", distribution={self.distribution!r}" if self.distribution != "uniform" else ""
+        extra += f", plane={list(self.plane)!r}" if self.form == "distributed" else ""
         return f"Fibrils(directions={list(self.directions)!r}{extra})"

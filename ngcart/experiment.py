@@ -43,10 +43,8 @@ TEST_OPTIONS = {"seepage": ("seepage", ("indentation",), 1.0),
                 "drainage": (("seepage", "drained"), ("indentation",), "seepage"),
                 "contact": (("lagrange", "penalty"), ("indentation",), "lagrange"),
                 "penalty_factor": ("dimensionless", ("indentation",), None),
-                "bath_concentration": ("concentration", ("confined-compression",
-                                                         "unconfined-compression"), None),
-                "swelling": (("pre-step", "none"), ("confined-compression", "unconfined-compression"),
-                             "pre-step")}
+                "bath_concentration": ("concentration", KINDS, None),
+                "swelling": (("pre-step", "none"), KINDS, "pre-step")}
 #: a measured force drive is simplified to within max(1e-3 x peak, NOISE_TOLERANCE x noise)
 NOISE_TOLERANCE = 5.0
 

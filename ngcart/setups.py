@@ -123,8 +123,8 @@ def edge_grading(specimen, test, model, options: MeshOptions, runs=()) -> float:
 
 def pre_swells(test, model) -> bool:
     """Whether every run starts with the free-swelling pre-step (ngcart.solver.swelling): a
-    swelling effect in the model and ``[test] swelling = "pre-step"``, except for indentation."""
-    return (test.kind != "indentation" and test.option("swelling") == "pre-step"
+    swelling effect in the model and ``[test] swelling = "pre-step"`` (the default)."""
+    return (test.option("swelling") == "pre-step"
             and any(getattr(e, "swells", False) for e in model.effects))
 
 
@@ -167,6 +167,6 @@ def build_problem(specimen, test, model, options: MeshOptions = MeshOptions(), *
     if test.kind == "indentation":       # rigid cylinder on a plane-strain strip
         from .solver.indentation import build_indentation
         return build_indentation(specimen, test, model, maxh=options.maxh, order=options.order,
-                                 runs=runs, jit=jit)
+                                 runs=runs, jit=jit, conditions=conditions, pre_swell=pre_swell)
     raise InputError(f"test kind '{test.kind}' is not available yet", where="[test] kind",
                      fix="use " + " or ".join(f"'{k}'" for k in KINDS))

@@ -157,6 +157,17 @@ def test_pre_step_in_the_confined_chamber_then_equilibrium_from_the_swollen_stat
     assert abs(traj.force[-1] / AREA - eq) < 1e-4 * eq
 
 
+def _simulate_osmotic(tmp_path, *extra):
+    """ngcart simulate of tmp_path/e.toml with the osmotic model (c_F0 0.2 M, finite, order 1)."""
+    from ngcart.cli import main
+    (tmp_path / "m.toml").write_text('[model]\nkinematics = "finite"\neffects = ["osmotic"]\n'
+                                     '[parameters]\ncF0 = "0.2 mol/L"\n')
+    out = tmp_path / "r"
+    assert main(["simulate", str(tmp_path / "e.toml"), "--model", str(tmp_path / "m.toml"),
+                 "--out", str(out), "--order", "1", "--quiet", *extra]) == 0
+    return out
+
+
 def test_simulate_writes_the_pre_step_as_its_own_output(tmp_path, capsys):
     import csv
     import json
@@ -168,11 +179,7 @@ def test_simulate_writes_the_pre_step_as_its_own_output(tmp_path, capsys):
         '[[runs]]\nname = "saline"\nprogram = [{ramp = "0.05 mm", over = "1 s"}, {hold = "5 s"}]\n'
         '[[runs]]\nname = "hypertonic"\nbath_concentration = "1 mol/L"\n'
         'program = [{ramp = "0.05 mm", over = "1 s"}, {hold = "5 s"}]\n')
-    (tmp_path / "m.toml").write_text('[model]\nkinematics = "finite"\neffects = ["osmotic"]\n'
-                                     '[parameters]\ncF0 = "0.2 mol/L"\n')
-    out = tmp_path / "r"
-    assert main(["simulate", str(tmp_path / "e.toml"), "--model", str(tmp_path / "m.toml"),
-                 "--out", str(out), "--order", "1", "--quiet"]) == 0
+    out = _simulate_osmotic(tmp_path)
     with open(out / "swelling.csv") as f:
         rows = list(csv.reader(f))
     assert rows[0] == ["run", "time [s]", "displacement [mm]", "force [N]"]
@@ -277,3 +284,73 @@ def test_graded_charge_null_and_sensitivity_on_a_fixed_grid():
     dp, dm = fp - f0, fm - f0
     assert np.max(np.abs(dp)) > 1e-6 * np.max(np.abs(f0))
     assert np.max(np.abs(dp + dm)) < 1e-2 * np.max(np.abs(dp))
+
+
+# -- the pre-step of an indentation run -------------------------------------------------------
+def _strip_problem(model, length=45.0, swelling="pre-step", bath=0.15):
+    from ngcart.experiment import Specimen
+    strip = Specimen("plane-strain", H, length, {"indenter_radius": 1.5})
+    run_ = Run("r", ramp_hold(0.1, 1.0, 1.0), conditions={"bath_concentration": bath})
+    test = Test("indentation", "displacement", {"swelling": swelling, "bath_concentration": 0.15})
+    pr = build_problem(strip, test, model, MeshOptions(order=1, maxh=H / 6), runs=(run_,))
+    pr.configure_run(run_)
+    return pr, run_
+
+
+def test_indentation_pre_step_swells_the_strip_uniaxially_far_from_its_ends():
+    """A strip bonded to the bone, 30 thicknesses long, swells with the indenter lifted: at its
+    middle it is laterally constrained, so its stretch is the confined column's,
+    sigma_e,yy(l) = pi(l) (tolerance 1e-6; the ends' influence decays over ~h: 3.7e-6 at 20 h,
+    5e-8 at 30 h).  The run then starts with the indenter touching the swollen surface."""
+    model = Biphasic("finite", ["osmotic"], cF0=CF0)
+    v = model.values
+    pr, run_ = _strip_problem(model)
+    sw = pr.swelling
+    pi = lambda j: donnan_pressure(j, CF0, v["phi0"], 0.15, v["osm_T"])     # noqa: E731
+    ls = _uniaxial_swelling(pi)
+    assert abs(sw.stretch - ls) < 1e-6 and ls > 1.2
+    assert np.max(np.abs(sw.force)) == 0.0 and sw.rate < 1e-4       # no contact while swelling
+    assert sw.displacement[-1] == pytest.approx(-(ls - 1) * H, rel=1e-5)
+    # the swollen state is an equilibrium: a run at zero depth leaves it (1e-12 mm)
+    xs = (0.0, 5.0, 15.0)
+    before = np.array([_surface_rise(pr, x) for x in xs])
+    integrate(pr, ramp_hold(0.0, 1.0, 1.0), rtol=1e-3)
+    assert np.max(np.abs([_surface_rise(pr, x) for x in xs] - before)) < 1e-12
+    assert before[1] == pytest.approx((ls - 1) * H, rel=1e-5)      # 5 mm off the middle: 1.9e-6
+    traj = integrate(pr, run_.history, rtol=1e-3)
+    assert traj.delta[0] == 0.0 and traj.delta[-1] == pytest.approx(0.1)   # from the swollen surface
+    assert traj.force[-1] > 0 and abs(traj.force[1]) < 1e-3 * traj.force[-1]
+    # the bath is the run's own: a saltier one swells the strip less
+    pr2, _ = _strip_problem(model, length=15.0, bath=1.0)
+    assert 1.0 < pr2.swelling.stretch < sw.stretch - 0.1
+
+
+def _surface_rise(pr, x):
+    return float(pr.displacement(pr.mesh(x, H))[1])
+
+
+def test_indentation_without_the_pre_step_starts_from_the_unswollen_strip():
+    model = Biphasic("finite", ["osmotic"], cF0=CF0)
+    pr, run_ = _strip_problem(model, length=15.0, swelling="none")
+    assert pr.swelling is None and not pr.pre_swell
+    integrate(pr, run_.history, rtol=1e-3)
+    # the unbalanced pressure pi(1) makes the strip swell during the run
+    assert _surface_rise(pr, 5.0) > 1e-3
+
+
+@pytest.mark.slow
+def test_simulate_writes_the_indentation_pre_step(tmp_path):
+    """ngcart simulate of an indentation run with osmotic: swelling.csv and the summary (15 s)."""
+    import json
+
+    from ngcart.cli import main
+    (tmp_path / "e.toml").write_text(
+        '[specimen]\ngeometry = "plane-strain"\nthickness = "1.5 mm"\nwidth = "12 mm"\n'
+        'indenter_radius = "1.5 mm"\n[test]\nkind = "indentation"\ncontrol = "displacement"\n'
+        'bath_concentration = "150 mM"\n'
+        '[[runs]]\nname = "indent"\nprogram = [{ramp = "0.05 mm", over = "1 s"}]\n')
+    out = _simulate_osmotic(tmp_path, "--maxh", "0.25")
+    header = (out / "swelling.csv").read_text().splitlines()[0]
+    assert header == "run,time [s],displacement [mm],force [N/mm]"
+    sw = json.loads((out / "summary.json").read_text())["runs"][0]["swelling"]
+    assert sw["axial_stretch"] > 1.2 and sw["platen_displacement_mm"] < -0.3

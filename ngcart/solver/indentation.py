@@ -78,6 +78,7 @@ from ngsolve import (BND, CF, SEGM, BilinearForm, BoundaryFromVolumeCF, Det, Gri
 from ..kinematics import displacement_gradient
 from ..slide import STATIONARY, SlidePath
 from .forms import FormContext, IntegrandCompiler, add_biphasic_terms
+from .swelling import SwellingDevice
 from .newton import Newton, NewtonReport
 from .problem import load_solution_state, solution_state
 from .stepper import P_WEIGHT
@@ -130,13 +131,16 @@ def lobatto_rule(m: int) -> IntegrationRule:
     return IntegrationRule(points=[(float(a),) for a in s], weights=[float(b) for b in w])
 
 
-class IndentationProblem:
+class IndentationProblem(SwellingDevice):
     """Spaces, forms and observables of a strip under a rigid cylinder (see module docstring).
 
     mesh: 2D mesh with boundaries ``top`` (articular surface at y = thickness), ``bottom``,
     ``left``, ``right``; radius: indenter radius (mm); path: :class:`ngcart.slide.SlidePath`
     of the indenter centre (default stationary at x = 0); seepage: c_s of free surfaces;
-    h_contact: surface element size under the indenter (default: smallest top segment).
+    h_contact: surface element size under the indenter (default: smallest top segment);
+    conditions / pre_swell: the experiment conditions (bath) and the free-swelling pre-step
+    (ngcart.solver.swelling: the strip swells with the indenter lifted, then every run starts
+    with the indenter touching the swollen surface at x_c(0)).
     """
 
     def __init__(self, mesh, model, *, radius: float, thickness: float, order: int = 2,
@@ -145,7 +149,7 @@ class IndentationProblem:
                  path: SlidePath | None = None, seal: str = "implicit", force_factor: float = 1.0,
                  solver: str | None = None, jit: bool = False, contact_bonus_order: int = 4,
                  slide_cfl: float = SLIDE_CFL, contact_tol: float = CONTACT_TOL,
-                 drainage: str = "seepage",
+                 drainage: str = "seepage", conditions: dict | None = None, pre_swell: bool = False,
                  top: str = "top", sides: str = "left|right", bottom: str = "bottom"):
         if order < 1:
             raise ValueError("order k must be >= 1 (Taylor-Hood P(k+1)-P(k))")
@@ -167,6 +171,9 @@ class IndentationProblem:
         self.bonus = contact_bonus_order
         self.h_contact = float(h_contact) if h_contact else _smallest_segment(mesh, top)
         self.path = path or STATIONARY
+        self._init_swelling(conditions, pre_swell)
+        self._x0 = None                 # the state reset() restores (None: zero; the pre-step)
+        self._delta0 = 0.0              # its indenter depth touching the surface at x_c(0)
         V = VectorH1(mesh, order=order + 1, dirichlet=bottom)
         Q = H1(mesh, order=order)
         # the depth on the top only: a global dof on every element would make its row dense
@@ -398,7 +405,7 @@ class IndentationProblem:
         return free
 
     def set_delta(self, value: float):
-        self.gf.vec[self.delta_dof] = value
+        self.gf.vec[self.delta_dof] = value + self._delta0
 
     def prepare(self, t: float):
         """Before every step attempt at time t (the state holds the predictor): move the
@@ -517,7 +524,7 @@ class IndentationProblem:
     # -- observables ------------------------------------------------------------------------
     @property
     def delta(self) -> float:
-        return self.gf.vec[self.delta_dof]
+        return self.gf.vec[self.delta_dof] - self._delta0
 
     @property
     def force(self) -> float:
@@ -630,10 +637,15 @@ class IndentationProblem:
         u1.vec.data = self.gf.components[0].vec
 
     def reset(self):
-        """Back to the undeformed, unloaded state at t = 0 (indenter at x_c(0), just touching)."""
-        self.gf.vec[:] = 0.0
+        """Back to the state at t = 0 with the indenter at x_c(0), just touching: undeformed and
+        unloaded, or the swollen state of the pre-step (:meth:`set_initial_state`)."""
+        if self._x0 is None:
+            self.gf.vec[:] = 0.0
+        else:
+            self.gf.vec.FV().NumPy()[:] = self._x0
+            self.gf.vec[self.delta_dof] = self._delta0
         for g in self.u_hist:
-            g.vec[:] = 0.0
+            g.vec.data = self.gf.components[0].vec
         self.state_act.vec[:] = 0.0
         self.state_seal.vec[:] = 0.0
         self.xc.Set(self.path(0.0))
@@ -671,8 +683,52 @@ class IndentationProblem:
         self.xc.Set(self.path(0.0))
 
     def configure_run(self, run):
-        """Per-run set-up (called by the drivers before integrating a run): its slide path."""
+        """Per-run set-up (called by the drivers before integrating a run): its slide path,
+        its conditions and, when due, the pre-step; the indenter then touches the (swollen)
+        surface at the path's start."""
         self.set_path(getattr(run, "slide", None))
+        self.configure_conditions(run)
+        if self._x0 is not None:
+            self._delta0 = self._surface_depth(self._x0)
+
+    # -- the free-swelling pre-step (ngcart.solver.swelling) --------------------------------
+    #: the indenter's lift during the pre-step, in thicknesses (clear of any swollen surface)
+    SWELL_LIFT = 4.0
+
+    def swelling_program(self, t_end: float):
+        """The pre-step's (history, control, scales): the indenter lifted SWELL_LIFT thicknesses
+        in the grid's first step, then held clear of the surface (displacement control, no
+        contact) until t_end."""
+        from ..protocol import from_program
+        from . import swelling
+        lift, t1 = -self.SWELL_LIFT * self.thickness, swelling.FIRST_STEP * t_end
+        hist = from_program([{"ramp": f"{lift!r} mm", "over": f"{t1!r} s"},
+                             {"hold": f"{t_end - t1!r} s"}], "displacement")
+        return hist, "displacement", swelling.scales(self)
+
+    def _surface_depth(self, vec=None) -> float:
+        """The indenter depth d at which its lowest point touches the surface at x_c(0) of the
+        state ``vec`` (default: the current one): minus the surface's rise there (mm)."""
+        gf = self.gf
+        if vec is not None:
+            gf = self._scratch()
+            gf.vec.data = self.gf.vec
+            gf.vec.FV().NumPy()[:] = vec
+        pt = self.mesh(self.path(0.0), self.thickness, VOL_or_BND=BND)
+        return -float(np.asarray(gf.components[0](pt)).ravel()[1])
+
+    def swelling_position(self) -> float:
+        """The surface under x_c(0) during the pre-step, as an indenter depth (mm, negative:
+        the surface rises)."""
+        return self._surface_depth()
+
+    def set_initial_state(self, x, delta: float = 0.0):
+        """The state :meth:`reset` restores (a copy of the solution vector; None: the zero
+        state) and the indenter depth that touches its surface at x_c(0), from which
+        :attr:`delta` and the prescribed depth are counted."""
+        self._x0 = None if x is None else np.array(x, dtype=float)
+        self._delta0 = float(delta) if x is not None else 0.0
+        self._swell_key = None if x is None else self._swell_key
 
     @property
     def ndof(self) -> int:

@@ -20,6 +20,7 @@ from ngsolve import BilinearForm, GridFunction, H1, InnerProduct, LinearForm, Nu
     Parameter, Variation, VectorH1, ds
 
 from .forms import FormContext, IntegrandCompiler, add_biphasic_terms
+from .swelling import SwellingDevice
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,7 @@ def load_solution_state(problem, state: dict) -> None:
         g.vec.FV().NumPy()[:] = v
 
 
-class BiphasicProblem:
+class BiphasicProblem(SwellingDevice):
     """Spaces, forms and observables of one specimen with one model.
 
     ``force_factor`` converts the platen force of the computational domain to the specimen's
@@ -69,11 +70,7 @@ class BiphasicProblem:
         self.mesh, self.model, self.bnd, self.order = mesh, model, bnd, order
         self.axisymmetric, self.thickness, self.force_factor = axisymmetric, thickness, force_factor
         self.solver = solver
-        self.conditions = dict(conditions or {})
-        model.set_conditions(self.conditions)
-        self.pre_swell = bool(pre_swell) and any(getattr(e, "swells", False) for e in model.effects)
-        self.swelling = None            # the last pre-step's curve (ngcart.solver.swelling.Swelling)
-        self._swell_key = None
+        self._init_swelling(conditions, pre_swell)
         self._x0 = None                 # the state reset() restores (None: zero)
         self._delta0 = 0.0              # its platen position: delta is counted from it
         self._compiled = IntegrandCompiler(jit)     # jit: machine-code integrands
@@ -130,14 +127,17 @@ class BiphasicProblem:
     def configure_run(self, run):
         """Per-run set-up (called by the drivers before integrating a run): the experiment
         conditions of the test, overridden by the run's own (``Run.conditions``)."""
-        self.model.set_conditions(dict(self.conditions, **(getattr(run, "conditions", None) or {})))
-        if self.pre_swell:
-            key = (tuple(self.model.values.values()),
-                   tuple(c.Get() for c in self.model.conditions.values()))
-            if key != self._swell_key:
-                from .swelling import free_swelling
-                self.swelling = free_swelling(self)
-                self._swell_key = key
+        self.configure_conditions(run)
+
+    def swelling_program(self, t_end: float):
+        """The pre-step's (history, control, scales): zero platen force held for t_end."""
+        from ..protocol import from_program
+        from . import swelling
+        return from_program([{"hold": f"{t_end!r} s"}], "force"), "force", swelling.scales(self)
+
+    def swelling_position(self) -> float:
+        """The platen displacement during the pre-step (mm, positive in compression)."""
+        return self.delta
 
     def set_initial_state(self, x, delta: float = 0.0):
         """The state :meth:`reset` restores (a copy of the solution vector; None: the zero

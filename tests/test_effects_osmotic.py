@@ -354,3 +354,77 @@ def test_simulate_writes_the_indentation_pre_step(tmp_path):
     assert header == "run,time [s],displacement [mm],force [N/mm]"
     sw = json.loads((out / "summary.json").read_text())["runs"][0]["swelling"]
     assert sw["axial_stretch"] > 1.2 and sw["platen_displacement_mm"] < -0.3
+
+
+# -- the Donnan <-> Flory-Huggins switch as a move of the loop ----------------------------------
+@pytest.mark.parametrize("start,other", [("donnan", "flory-huggins"), ("flory-huggins", "donnan")])
+def test_the_loop_offers_the_other_osmotic_law_as_a_matched_switch(start, other):
+    """Stand-in fit with osmotic in one form: the moves include switching to the other, tested
+    as a blend (the forms are not nested) from the least-squares match of pi(J) over
+    J in [0.7, 1.5] (the residual is orthogonal to the fitted direction / at a minimum)."""
+    import types
+
+    from ngcart.effects import make_effect
+    from ngcart.effects.osmotic import MATCH_J
+    from ngcart.moves import BLEND, moves_for
+    options = {} if start == "donnan" else {"osmotic": {"form": start}}
+    params = catalog(["osmotic"], options)
+    values = {n: p.default for n, p in params.items()}
+    free = ("E", "k0", "cF0" if start == "donnan" else "fh_modulus")
+    fit = types.SimpleNamespace(effects=("osmotic",), options=options, free=free, values=values,
+                                experiment=None)
+    switch = [m for m in moves_for(fit, candidates=["osmotic"]) if m.kind == "switch-form"]
+    assert len(switch) == 1 and switch[0].form == other and switch[0].tested == (BLEND,)
+    assert switch[0].sides == (0,) and "switch to the " + other in switch[0].name
+    inst = make_effect("osmotic", options=options.get("osmotic"))
+    new = make_effect("osmotic", options={"form": other})
+    matched = switch[0].start
+    target = inst.pressure(values, MATCH_J)
+    got = new.pressure(matched, MATCH_J)
+    if other == "flory-huggins":          # linear in Pi_m: the residual is orthogonal to pi_FH
+        assert abs(np.dot(got - target, got)) < 1e-10 * np.dot(got, got)
+    else:                                 # a minimum in c_F0
+        def sse(c):
+            return np.sum((new.pressure(dict(matched, cF0=c), MATCH_J) - target) ** 2)
+        c = matched["cF0"]
+        assert sse(c) <= min(sse(c * 1.001), sse(c * 0.999))
+    assert 0 < np.sqrt(np.mean((got - target) ** 2)) < 0.5 * np.sqrt(np.mean(target ** 2))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("truth_form", ["flory-huggins", "donnan"])
+def test_the_switch_is_taken_only_when_the_data_have_the_other_law(truth_form):
+    """A small case (~20 s each): confined compression in two baths (0.15 and 1 M; from J = 1, no
+    pre-step, for speed), model osmotic (donnan) fitted (E, k0, cF0).  Flory-Huggins data (no
+    bath dependence, Pi_m = 100 MPa): the Donnan fit misses, and the best move is the switch to
+    the flory-huggins form (p < 1e-6; measured: rms/noise 46 -> 3.4 predicted), verdict
+    wrong-form.  Donnan data (the control): fit at noise, the switch is not significant
+    (measured p 0.68)."""
+    import dataclasses
+
+    from ngcart import hidden as Hd
+    from ngcart.diagnosis import diagnose
+    from ngcart.fitting import fit
+    from ngcart.modelfile import ModelSpec
+    from ngcart.sensitivity import ForwardBank
+    exp = Hd.two_baths()
+    exp = dataclasses.replace(exp, test=Test("confined-compression", "displacement",
+                                             {"bath_concentration": 0.15, "swelling": "none"}))
+    case = Hd.HiddenCase("osmotic law", exp, ("osmotic",), {}, {})
+    if truth_form == "flory-huggins":
+        truth = Biphasic("small", ["osmotic"], options={"osmotic": {"form": truth_form}},
+                         E=0.5, k0=0.02, fh_modulus=100.0)
+    else:
+        truth = Biphasic("small", ["osmotic"], E=0.5, k0=0.02, cF0=0.15)
+    data = Hd.synthetic(case, truth_model=truth)
+    values = {n: p.default for n, p in catalog(["osmotic"]).items()}
+    values.update(E=0.45, k0=0.025, cF0=0.12)
+    res = fit(data, ModelSpec("small", ("osmotic",), values, ("E", "k0", "cF0")),
+              bank=ForwardBank(data, case.options, rtol=case.rtol))
+    dx = diagnose(res, candidates=["osmotic"])
+    switch = next(c for c in dx.candidates if c.kind == "switch-form")
+    if truth_form == "flory-huggins":
+        assert res.rms_over_noise > 5 and dx.best is switch and switch.p_value < 1e-6, dx.report()
+        assert dx.verdict == "wrong-form" and switch.predicted_rms_over_noise < 0.2 * res.rms_over_noise
+    else:
+        assert res.rms_over_noise < 1.3 and switch.p_value > 0.01 and dx.verdict == "noise", dx.report()

@@ -65,6 +65,7 @@ Flory 1953 (Principles of Polymer Chemistry, ch. XII); ucompress (Hennessy et al
 """
 from __future__ import annotations
 
+import numpy as np
 from ngsolve import IfPos, log, sqrt
 
 from ..parameters import Param
@@ -74,6 +75,8 @@ from .base import Effect, register
 R_GAS = 8.314462618
 #: physiological saline (mol/L)
 BATH_DEFAULT = 0.15
+#: volume ratios over which match_form compares the two forms' pressures
+MATCH_J = np.linspace(0.7, 1.5, 33)
 #: floor of J - phi0 (and of s - phi0) in the logarithms: a closed pore ends the run elsewhere
 _FLOOR = 1e-6
 
@@ -150,6 +153,29 @@ class Osmotic(Effect):
         key = "bath_concentration"
         return key in getattr(experiment.test, "options", {}) or any(
             key in (getattr(r, "conditions", None) or {}) for r in experiment.runs)
+
+    def match_form(self, values: dict, form: str) -> tuple[dict, bool]:
+        """The other form's parameter that best reproduces this form's pi(J): least squares
+        over MATCH_J (compression to swelling), in the default bath (the Donnan law depends on
+        c*, Flory-Huggins does not), at the depth mean of c_F0.  Pi_m enters linearly (a closed
+        form); c_F0 by a bounded scalar minimisation.  The forms are not nested: the loop tests
+        the switch as a blend (ngcart.moves)."""
+        here = self.form or self.default_form()
+        if form == here or form not in self.forms:
+            raise NotImplementedError(form)
+        J = MATCH_J
+        target = self.pressure(values, J)
+        phi0 = values["phi0"]
+        if form == "flory-huggins":
+            chi = values.get("fh_chi", 0.55)
+            g = flory_huggins_pressure(J, 1.0, phi0, chi)
+            return {"fh_modulus": float(np.dot(g, target) / np.dot(g, g)), "phi0": phi0, "fh_chi": chi}, False
+        from scipy.optimize import minimize_scalar
+        T = values.get("osm_T", 310.0)
+        lo, hi = next(p.bounds for p in self.params if p.name == "cF0")
+        res = minimize_scalar(lambda c: float(np.sum((donnan_pressure(J, c, phi0, BATH_DEFAULT, T) - target) ** 2)),
+                              bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+        return {"cF0": float(res.x), "cF0_grad": 0.0, "phi0": phi0, "osm_T": T}, False
 
     def energy(self, kin, ctx):
         P = ctx.P

@@ -392,14 +392,15 @@ def test_the_loop_offers_the_other_osmotic_law_as_a_matched_switch(start, other)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("truth_form", ["flory-huggins", "donnan"])
-def test_the_switch_is_taken_only_when_the_data_have_the_other_law(truth_form):
+@pytest.mark.parametrize("truth_form", ["flory-huggins", "graded", "donnan"])
+def test_the_loop_moves_to_the_law_of_the_data(truth_form):
     """A small case (~20 s each): confined compression in two baths (0.15 and 1 M; from J = 1, no
-    pre-step, for speed), model osmotic (donnan) fitted (E, k0, cF0).  Flory-Huggins data (no
-    bath dependence, Pi_m = 100 MPa): the Donnan fit misses, and the best move is the switch to
-    the flory-huggins form (p < 1e-6; measured: rms/noise 46 -> 3.4 predicted), verdict
-    wrong-form.  Donnan data (the control): fit at noise, the switch is not significant
-    (measured p 0.68)."""
+    pre-step, for speed), model osmotic (donnan, homogeneous) fitted (E, k0, cF0), then diagnosed.
+    Flory-Huggins data (no bath dependence, Pi_m = 100 MPa): the Donnan fit misses and the best
+    move is the switch to the flory-huggins form (p < 1e-6; measured rms/noise 46 -> 3.4
+    predicted).  Donnan data with a depth gradient (cF0_grad 0.6): the best move is raising the
+    gradient (measured rms/noise 17.8 -> 9.1 predicted, linearised).  Homogeneous Donnan data
+    (the control): fit at noise, neither move significant (measured p 0.68, 0.98)."""
     import dataclasses
 
     from ngcart import hidden as Hd
@@ -411,11 +412,10 @@ def test_the_switch_is_taken_only_when_the_data_have_the_other_law(truth_form):
     exp = dataclasses.replace(exp, test=Test("confined-compression", "displacement",
                                              {"bath_concentration": 0.15, "swelling": "none"}))
     case = Hd.HiddenCase("osmotic law", exp, ("osmotic",), {}, {})
-    if truth_form == "flory-huggins":
-        truth = Biphasic("small", ["osmotic"], options={"osmotic": {"form": truth_form}},
-                         E=0.5, k0=0.02, fh_modulus=100.0)
-    else:
-        truth = Biphasic("small", ["osmotic"], E=0.5, k0=0.02, cF0=0.15)
+    truth = {"flory-huggins": Biphasic("small", ["osmotic"], options={"osmotic": {"form": "flory-huggins"}},
+                                       E=0.5, k0=0.02, fh_modulus=100.0),
+             "graded": Biphasic("small", ["osmotic"], E=0.5, k0=0.02, cF0=0.15, cF0_grad=0.6),
+             "donnan": Biphasic("small", ["osmotic"], E=0.5, k0=0.02, cF0=0.15)}[truth_form]
     data = Hd.synthetic(case, truth_model=truth)
     values = {n: p.default for n, p in catalog(["osmotic"]).items()}
     values.update(E=0.45, k0=0.025, cF0=0.12)
@@ -423,8 +423,12 @@ def test_the_switch_is_taken_only_when_the_data_have_the_other_law(truth_form):
               bank=ForwardBank(data, case.options, rtol=case.rtol))
     dx = diagnose(res, candidates=["osmotic"])
     switch = next(c for c in dx.candidates if c.kind == "switch-form")
-    if truth_form == "flory-huggins":
-        assert res.rms_over_noise > 5 and dx.best is switch and switch.p_value < 1e-6, dx.report()
-        assert dx.verdict == "wrong-form" and switch.predicted_rms_over_noise < 0.2 * res.rms_over_noise
-    else:
-        assert res.rms_over_noise < 1.3 and switch.p_value > 0.01 and dx.verdict == "noise", dx.report()
+    grad = next(c for c in dx.candidates if c.kind == "raise-order")
+    assert grad.parameters == ("cF0_grad",)
+    if truth_form == "donnan":
+        assert res.rms_over_noise < 1.3 and dx.verdict == "noise", dx.report()
+        assert switch.p_value > 0.01 and grad.p_value > 0.01
+        return
+    best = switch if truth_form == "flory-huggins" else grad
+    assert res.rms_over_noise > 5 and dx.best is best and best.p_value < 1e-6, dx.report()
+    assert dx.verdict == "wrong-form" and best.predicted_rms_over_noise < 0.6 * res.rms_over_noise

@@ -712,7 +712,6 @@ class IndentationProblem(SwellingDevice):
         gf = self.gf
         if vec is not None:
             gf = self._scratch()
-            gf.vec.data = self.gf.vec
             gf.vec.FV().NumPy()[:] = vec
         pt = self.mesh(self.path(0.0), self.thickness, VOL_or_BND=BND)
         return -float(np.asarray(gf.components[0](pt)).ravel()[1])

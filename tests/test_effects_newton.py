@@ -74,3 +74,20 @@ def test_fibril_switch_on_load_reversal(kinematics):
     # to settle the active set, then quadratic; small strain is piecewise linear: exact after it
     assert rep.converged and rep.iterations <= 9
     assert_quadratic(rep.residuals)
+
+
+FORM_CASES = [("fibrils distributed (x-y plane, off-axis)", ["fibrils"],
+               {"fibrils": {"form": "distributed", "plane": ["x", "y"], "mean_angle": 30.0}},
+               {"fibre_kappa": 2.0}),
+              ("osmotic with a depth gradient", ["osmotic"], None, {"cF0": 0.2, "cF0_grad": 0.7})]
+
+
+@pytest.mark.parametrize("name,effects,options,values", FORM_CASES, ids=[c[0] for c in FORM_CASES])
+def test_newton_is_quadratic_in_the_other_forms(name, effects, options, values):
+    """The distributed fibres (32 angles, some compressed: a tension-only switch at every angle)
+    and the graded Donnan pressure: exact tangents, finite strain."""
+    pr = problem(Biphasic("finite", effects, options=options, **values), "unconfined-compression")
+    pr.reset()
+    rep = newton_step(pr, Newton(pr, tol=1e-13, maxit=15), 0.015)
+    assert rep.converged and rep.iterations <= 9
+    assert assert_quadratic(rep.residuals)

@@ -143,9 +143,10 @@ def confined_compression_1d(t_eval, h, HA, k, *, displacement=None, displacement
         s_e = H_A eps + sum_i h_i,  dh_i/dt = g_i H_A deps/dt - h_i/tau_i     (quasi-linear
         viscoelastic solid, G(t) = 1 + sum_i g_i exp(-t/tau_i); integrated as q_i = h_i - g_i H_A eps,
         dq_i/dt = -(q_i + g_i H_A eps)/tau_i, so s_e = (1 + sum g_i) H_A eps + sum q_i);
-        with ``osmotic`` = pi(J) a swelling pressure joins the solid stress, s_e -> s_e - pi(1 + eps)
-        (ngcart.effects.osmotic: p is the pressure above the osmotic level, p = 0 at the platen;
-        at t = 0 the layer carries the pre-stress, sigma(0) = -pi(1)).
+        with ``osmotic`` = pi(J) or pi(J, z) a swelling pressure joins the solid stress, s_e ->
+        s_e - pi(1 + eps, z) (ngcart.effects.osmotic: p is the pressure above the osmotic level,
+        p = 0 at the platen; at t = 0 the layer carries the pre-stress, sigma(0) = -pi(1, h) at
+        the platen; a depth-dependent pi(1, z) is not in equilibrium there and drives a flow).
 
     Discretisation: vertex-centred finite volumes on a graded grid (:func:`graded_nodes`),
     (Delta_j/k_j) du_j/dt = s_{j+1/2} - s_{j-1/2}, s = H_A(z_face) eps_face, k_j from the central
@@ -167,7 +168,8 @@ def confined_compression_1d(t_eval, h, HA, k, *, displacement=None, displacement
     stress : force control instead: callable S(t) or float (step), compressive platen stress (MPa).
     n_cells, grading : grid (see :func:`graded_nodes`).
     relaxation : ((g_1, tau_1), ...) relaxation branches of a viscoelastic solid (default: elastic).
-    osmotic : callable pi(J) (MPa, vectorised), the swelling pressure at J = 1 + eps, or None.
+    osmotic : callable pi(J) or pi(J, z) (MPa, vectorised; z the height above the bottom, mm,
+        as for HA and k), the swelling pressure at J = 1 + eps, or None.
 
     Returns
     -------
@@ -243,8 +245,13 @@ def confined_compression_1d(t_eval, h, HA, k, *, displacement=None, displacement
 
     m = n - 1 if disp_ctrl else n
 
-    def swelling(eps):
-        return np.asarray(osmotic(1.0 + eps), float) if osmotic is not None else 0.0
+    def swelling(eps, zz=zf):
+        """pi(1 + eps) per cell (at the cell centres zz), or 0 without ``osmotic``."""
+        if osmotic is None:
+            return 0.0
+        if _nargs(osmotic) == 2:
+            return np.asarray(osmotic(1.0 + eps, zz), float)
+        return np.asarray(osmotic(1.0 + eps), float)
 
     def effective(eps, q):
         """s_e per cell from the strains and the branches' q (rows: branches)."""
@@ -330,7 +337,8 @@ def confined_compression_1d(t_eval, h, HA, k, *, displacement=None, displacement
         sigma = s[:, -1] + vol[-1] * (-np.array([float(ddot(tt)) for tt in t_eval])) / kN
         # t = 0 is the stress-free initial state (the half-cell recovery above would report the
         # O(dz) value dz_N d'(0)/(2 k), meaningful only once sqrt(c t) exceeds the top cell)
-        sigma[t_eval == 0.0] = -float(swelling(np.zeros(1))[0]) if osmotic is not None else 0.0
+        sigma[t_eval == 0.0] = -float(swelling(np.zeros(1), np.array([h]))[0]) \
+            if osmotic is not None else 0.0
         S_out = -sigma
     else:
         S_out = np.array([float(S(tt)) for tt in t_eval])

@@ -432,3 +432,29 @@ def test_the_loop_moves_to_the_law_of_the_data(truth_form):
     best = switch if truth_form == "flory-huggins" else grad
     assert res.rms_over_noise > 5 and dx.best is best and best.p_value < 1e-6, dx.report()
     assert dx.verdict == "wrong-form" and best.predicted_rms_over_noise < 0.6 * res.rms_over_noise
+
+
+def test_graded_charge_transient_confined_compression_matches_the_1d_reference():
+    """From J = 1 (no pre-step): the graded pre-stress pi(1, x) is not in equilibrium and drives
+    a flow from t = 0, then 5 % in 2 s + 100 s; vs reference1d with pi(J, z), small strain,
+    order 3, 12 layers (tolerance 1e-3 of the peak, measured 6.3e-4)."""
+    from ngcart.effects.osmotic import local_charge
+    g = 0.6
+    model = Biphasic("small", ["osmotic"], cF0=CF0, cF0_grad=g)
+    v = model.values
+
+    def pi(J, z):                     # z: height above the bottom (mm); depth x = 1 - z/h
+        return donnan_pressure(J, local_charge(CF0, g, 1 - z / H), v["phi0"], 0.15, v["osm_T"])
+    pr = build_problem(PLUG, Test("confined-compression", "displacement", {"swelling": "none"}),
+                       model, MeshOptions(order=3, layers=12))
+    pr.configure_run(Run("r", ramp_hold(1.0, 1.0, 1.0)))
+    traj = integrate(pr, ramp_hold(0.05 * H, 2.0, 100.0), rtol=1e-4)
+    disp = reference1d.RampHold(0.05 * H, 2.0)
+    ref = reference1d.confined_compression_1d(traj.time, H, HA, K0, osmotic=pi, displacement=disp)
+    after = traj.time > 0
+    peak = np.max(np.abs(ref.stress))
+    assert np.max(np.abs(traj.force[after] / AREA - ref.stress[after])) < 1e-3 * peak
+    # the gradient matters: the homogeneous column (c_F0 at mid-depth) differs by > 100x
+    hom = reference1d.confined_compression_1d(traj.time, H, HA, K0, osmotic=lambda J: pi(J, H / 2),
+                                              displacement=disp)
+    assert np.max(np.abs(hom.stress[after] - ref.stress[after])) > 0.1 * peak

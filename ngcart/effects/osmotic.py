@@ -58,7 +58,8 @@ Checks (tests/test_effects_osmotic.py): free swelling of an unconstrained plug, 
 sigma_e(J) = pi(J) (closed form, ``ngcart.analytic.free_swelling_J``); confined equilibrium
 stress pi(J) - sigma_e,zz(J); transient confined compression against
 ``ngcart.reference1d.confined_compression_1d(osmotic=...)``; with a depth gradient, the
-confined equilibrium of the layers in series (``ngcart.analytic.confined_osmotic_layers``).
+confined equilibrium of the layers in series (``ngcart.analytic.confined_osmotic_layers``)
+and the transient against ``reference1d`` with pi(J, z).
 
 Source: Lai, Hou & Mow 1991 (J Biomech Eng 113:245); FEBio FEDonnanEquilibrium (Ateshian);
 Flory 1953 (Principles of Polymer Chemistry, ch. XII); ucompress (Hennessy et al.).

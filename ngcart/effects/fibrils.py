@@ -428,5 +428,7 @@ class Fibrils(Effect):
         extra = f", smoothing={self.smoothing!r}" if self.smoothing else ""
         extra += f", form={self.form!r}" if self.form != "linear" else ""
         extra += f", distribution={self.distribution!r}" if self.distribution != "uniform" else ""
-        extra += f", plane={list(self.plane)!r}" if self.form == "distributed" else ""
+        if self.form == "distributed":
+            return f"Fibrils(plane={list(self.plane)!r}, mean_angle={self.mean_angle!r}, " \
+                   f"angles={self.angles!r}{extra})"
         return f"Fibrils(directions={list(self.directions)!r}{extra})"

@@ -35,6 +35,7 @@ from .modelfile import ModelSpec
 from .sensitivity import ForwardBank, Space, fd_jacobian, sensitivities
 from .setups import MeshOptions
 from .stats import collinearity_index, estimate_noise, information_criteria
+from .tomlio import closest
 
 #: collinearity-index thresholds of the identifiability verdict (Brun et al. 2001)
 GAMMA_GOOD, GAMMA_POOR = 5.0, 15.0
@@ -337,16 +338,18 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     kin, effects, values, spec_free, effect_options = _structure(model)
     params = catalog(effects, effect_options)
     values = {n: values.get(n, p.default) for n, p in params.items()}
+    origin = "--free" if free else "[fit] free"     # a given ``free`` is the CLI's --free
     free = tuple(free or spec_free or default_free(params))
     twice = sorted({n for n in free if free.count(n) > 1})
     if twice:
         raise InputError(f"parameter {', '.join(map(repr, twice))} is named more than once",
-                         where="--free" if free != spec_free else "[fit] free",
-                         fix="name each free parameter once, e.g. --free E,k0")
+                         where=origin, fix="name each free parameter once, e.g. --free E,k0")
     for n in free:
         if n not in params:
-            raise InputError(f"unknown free parameter {n!r}", where="[fit] free",
-                             fix="choose from " + ", ".join(params))
+            near = closest(n, params)
+            raise InputError(f"unknown free parameter {n!r}", where=origin,
+                             fix=(f"did you mean {near!r}? " if near else "")
+                             + "choose from " + ", ".join(params))
     if bank is None:
         bank = ForwardBank(experiment, options or MeshOptions(), rtol=rtol, newton_tol=newton_tol)
     fm = bank.get(kin, effects, effect_options)

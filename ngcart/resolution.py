@@ -219,12 +219,27 @@ def choose_jit(kind: str, requested: bool | None = None) -> tuple[bool, str]:
     return False, f"does not pay for {kind} (runs of about a second)"
 
 
+def check_maxh(maxh: float, specimen) -> None:
+    """An element larger than the specimen's largest size (thickness, width, indenter radius)
+    cannot resolve it: such a --maxh is a unit mistake ("1 furlong" is a length, 201 m)."""
+    sizes = {"thickness": specimen.thickness, "width": specimen.width, **specimen.extra}
+    largest = max(sizes, key=sizes.get)
+    if maxh > sizes[largest]:
+        raise InputError(f"mesh size {maxh:.6g} mm is larger than the specimen (its {largest} is "
+                         f"{sizes[largest]:.6g} mm)", where="--maxh",
+                         fix=f"give an element size below {specimen.thickness:.6g} mm (the "
+                             f"thickness), e.g. --maxh {specimen.thickness / 10:.3g}, or leave "
+                             "--maxh out for the verified default")
+
+
 def choose(experiment, spec=None, *, accuracy: str | None = None, maxh=None, order=None,
            rtol=None, layers=None, jit: bool | None = None) -> Chosen:
     """The resolution of ``experiment`` (and model ``spec``) at ``accuracy`` (default 1 %),
     with explicit settings overriding the row's (None: the row's)."""
     kind = test_kind(experiment)
     r = row(kind, accuracy or DEFAULT_ACCURACY)
+    if maxh is not None:
+        check_maxh(maxh, experiment.specimen)
     given = {"maxh": maxh, "order": order, "rtol": rtol, "layers": layers}
     overridden = tuple(f"--{k}" for k, v in given.items() if v is not None and v != getattr(r, k))
     note = ""

@@ -305,6 +305,8 @@ def cmd_simulate(args) -> int:
     res = resolution_of(args, experiment, spec)
     integrands = []
     say = (lambda m: None) if args.quiet else (lambda m: print(f"ngcart: {m}", flush=True))
+    for note in (n for r in experiment.runs for n in r.notes):   # what a tester's file needed
+        say(note)
     say(res.line())
 
     def log(m):

@@ -14,18 +14,19 @@ from pathlib import Path
 
 import numpy as np
 
+from .datafile import DataFormat, Measured, condition, parse_format, read_run_csv
 from .errors import InputError
 from .parameters import INTERNAL_UNITS
-from .protocol import LoadHistory, check_samples, from_program, from_samples
-from .tomlio import check_keys, choice, closest, dumps, expect_table, read_text, read_toml
-from .units import format_quantity, parse_header, to_internal, unit_factor
+from .protocol import LoadHistory, from_program, from_samples
+from .tomlio import check_keys, choice, dumps, expect_table, read_toml
+from .units import format_quantity, to_internal
 
 GEOMETRIES = ("axisymmetric", "plane-strain")
 KINDS = ("confined-compression", "unconfined-compression", "indentation")
 CONTROLS = ("displacement", "force")
 #: Specimen.extra entries: key -> (dimension, test kinds that need it)
 EXTRA = {"indenter_radius": ("length", ("indentation",))}
-TOP_KEYS = ("name", "noise", "specimen", "test", "runs")
+TOP_KEYS = ("name", "noise", "specimen", "test", "data", "runs")
 RUN_KEYS = ("name", "data", "program", "slide", "bath_concentration")
 #: experiment conditions a run may set for itself (overriding [test]): key -> dimension
 RUN_CONDITIONS = {"bath_concentration": "concentration"}
@@ -88,21 +89,6 @@ class Test:
         return self.options.get(key, TEST_OPTIONS[key][2])
 
 
-@dataclass(frozen=True, eq=False)
-class Measured:
-    """A measured curve in internal units: time [s], displacement [mm], force [N or N/mm]."""
-
-    time: np.ndarray
-    displacement: np.ndarray
-    force: np.ndarray
-
-    def __eq__(self, other):
-        return isinstance(other, Measured) and all(
-            np.array_equal(getattr(self, k), getattr(other, k)) for k in ("time", "displacement", "force"))
-
-    __hash__ = None
-
-
 @dataclass(frozen=True)
 class Run:
     """One loading run: its drive ``history``, the measured curve (or None) and the CSV it came from.
@@ -119,6 +105,8 @@ class Run:
     slide: object = None
     #: the run's own experiment conditions (internal units), e.g. bath_concentration
     conditions: dict = field(default_factory=dict, hash=False)
+    #: what reading a tester's file did (preload cut off, block averages), one line each
+    notes: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -131,6 +119,8 @@ class Experiment:
     runs: tuple[Run, ...]
     noise: float | None = None
     path: Path | None = None
+    #: the [data] layout of its run files (ngcart.datafile.DataFormat; None: ngcart's own CSV)
+    data_format: object = None
 
     @property
     def drive_quantity(self) -> str:
@@ -222,88 +212,6 @@ def _test(table, *, file) -> Test:
     return Test(kind, choice(table["control"], CONTROLS, file=file, where="[test] control"), options)
 
 
-def _cell(text: str, column: str, *, file, line) -> float:
-    where = f"line {line}, column {column!r}"
-    if not text.strip():
-        raise InputError("empty cell (gap in the data)", file=file, where=where,
-                         fix="fill in the value or remove the row")
-    try:
-        v = float(text)
-    except ValueError:
-        raise InputError(f"{text.strip()!r} is not a number", file=file, where=where,
-                         fix="write plain numbers; put the unit in the header, e.g. force [N]") from None
-    if not np.isfinite(v):
-        raise InputError(f"{text.strip()!r} is not a finite number", file=file, where=where,
-                         fix="remove or repair that row")
-    return v
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-        return True
-    except ValueError:
-        return False
-
-
-def read_run_csv(path, force_dimension: str = "force") -> Measured:
-    """Read a ``time [s],displacement [mm],force [N]`` CSV (any convertible units; extra columns
-    are ignored) into a Measured curve in internal units. Blank lines are allowed only at the end."""
-    path = Path(path)
-    file = str(path)
-    text = read_text(path, missing="data file not found",
-                     missing_fix="data paths are relative to the experiment file's folder",
-                     example="a CSV file")
-    reader = csv.reader(io.StringIO(text))
-    header = next(reader, None)
-    if not header or not any(c.strip() for c in header):
-        raise InputError("the file is empty", file=file, where="line 1",
-                         fix="start with the header time [s],displacement [mm],force [N]")
-    if len(header) == 1 and (";" in header[0] or "\t" in header[0]):
-        raise InputError("columns are not separated by commas", file=file, where="line 1",
-                         fix="save the file as comma-separated values")
-    if all(_is_number(c) for c in header if c.strip()):
-        raise InputError("the first line is data, not a header", file=file, where="line 1",
-                         fix="add the header line time [s],displacement [mm],force [N]")
-    cols = {}
-    for j, cell in enumerate(header):
-        name, unit = parse_header(cell)
-        if name.lower() in cols:
-            raise InputError(f"column {name!r} appears twice", file=file, where="line 1",
-                             fix="keep one column of each name")
-        cols[name.lower()] = (j, unit)
-    wanted = {"time": "time", "displacement": "length", "force": force_dimension}
-    factors = {}
-    for name, dim in wanted.items():
-        example = f"{name} [{INTERNAL_UNITS[dim]}]"
-        if name not in cols:
-            near = closest(name, list(cols))
-            raise InputError(f"missing column {name!r}" + (f" (found {near!r})" if near else ""), file=file,
-                             where="line 1", fix=f"the header must contain time [s],displacement [mm],"
-                                                 f"force [{INTERNAL_UNITS[force_dimension]}]")
-        j, unit = cols[name]
-        if unit is None:
-            raise InputError(f"column {name!r} has no unit", file=file, where="line 1",
-                             fix=f"write the unit in brackets, e.g. {example}")
-        factors[name] = unit_factor(unit, dim, file=file, where=f"line 1, column {header[j].strip()!r}")
-    rows, blank_from = [], None
-    for row in reader:
-        line = reader.line_num
-        if not any(c.strip() for c in row):
-            blank_from = blank_from or line
-            continue
-        if blank_from:
-            raise InputError("empty line inside the data", file=file, where=f"line {blank_from}",
-                             fix="remove the empty line")
-        if len(row) != len(header):
-            raise InputError(f"{len(row)} cells but the header has {len(header)} columns", file=file,
-                             where=f"line {line}", fix="give every row one value per header column")
-        rows.append([_cell(row[cols[n][0]], n, file=file, line=line) for n in wanted])
-    data = np.array(rows, dtype=float).reshape(-1, 3) * [factors[n] for n in wanted]
-    time, _ = check_samples(data[:, 0], data[:, 1], file=file, names=("time", "displacement"))
-    return Measured(time, data[:, 1].copy(), data[:, 2].copy())
-
-
 def _check_drive(history: LoadHistory, quantity: str, specimen: Specimen, *, file, where):
     """Reject a drive that is mostly tensile (sign convention) or compresses beyond the thickness."""
     name = "displacement" if quantity == "displacement" else "force"
@@ -313,7 +221,8 @@ def _check_drive(history: LoadHistory, quantity: str, specimen: Specimen, *, fil
                          where=where, fix=f"give a nonzero {name} (compression positive)")
     if history.values[i] < 0:
         raise InputError(f"the {name} peaks at {history.values[i]:.10g} (negative = tension)", file=file,
-                         where=where, fix=f"ngcart counts compression as positive: flip the sign of the {name}")
+                         where=where, fix=f"ngcart counts compression as positive: flip the sign of the {name} (a tester's "
+                             f"file: {name}_sign = \"tension-positive\" in [data])")
     if name == "displacement" and history.peak >= specimen.thickness:
         raise InputError(f"the displacement reaches {history.peak:.10g} mm, not less than the thickness "
                          f"{specimen.thickness:.10g} mm", file=file, where=where,
@@ -356,7 +265,8 @@ def _check_force_sign(data: "Measured", specimen: Specimen, *, file, where) -> N
     if data.force[i] < 0 and np.max(data.displacement) > 0:
         raise InputError(f"the force peaks at {data.force[i]:.6g} {specimen.force_unit} (negative) "
                          "while the specimen is compressed", file=file, where=where,
-                         fix="ngcart counts compressive force as positive: flip the sign of the force column")
+                         fix="ngcart counts compressive force as positive: flip the sign of the force column, "
+                         "or set force_sign = \"tension-positive\" in the experiment file's [data]")
     _check_stress(float(data.force[i]), specimen, file=file, where=where)
 
 
@@ -376,7 +286,7 @@ def _check_slide(slide, history, *, file, where) -> None:
                       f"{history.t_end:.6g} s; it is cut there", stacklevel=3)
 
 
-def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
+def _run(table, i, specimen, test, noise, *, path: Path, fmt: DataFormat = DataFormat()) -> Run:
     file = str(path)
     label = f"[[runs]] #{i + 1}" + (f" ({table['name']!r})" if isinstance(table, dict) and "name" in table else "")
     table = expect_table(table, file=file, where=label)
@@ -425,23 +335,33 @@ def _run(table, i, specimen, test, noise, *, path: Path) -> Run:
     if not csv_path.is_file():
         raise InputError(f"data file {table['data']!r} not found (looked for {csv_path.resolve()})", file=file,
                          where=f"{label} data", fix="data paths are relative to the experiment file's folder")
-    data = read_run_csv(csv_path, specimen.force_dimension)
+    record = read_run_csv(csv_path, specimen.force_dimension, fmt)
+    notes = ()
+    data = record
+    if not fmt.plain:        # a tester's file: preload cut off, block averages for the fit
+        record, data, notes = condition(record, fmt, test.control, file=str(csv_path), run=name)
+        notes = tuple(notes)
     if test.control == "displacement":
-        _check_force_sign(data, specimen, file=str(csv_path), where="force column")
-    drive = data.displacement if test.control == "displacement" else data.force
+        _check_force_sign(record, specimen, file=str(csv_path), where="force column")
+    drive = record.displacement if test.control == "displacement" else record.force
     tol = None
     if test.control == "force" and noise is not None:  # do not chase force noise with vertices
         tol = max(1e-3 * float(np.max(np.abs(drive))), NOISE_TOLERANCE * noise)
+    if test.control == "force" and not fmt.plain:      # nor a tester's raw force noise
+        from .datafile import _noise
+        tol = max(tol or 0.0, 1e-3 * float(np.max(np.abs(drive))),
+                  NOISE_TOLERANCE * _noise(record.time, drive))
     if program is not None:
-        _check_agreement(program, data.time, drive, tol, test.control, specimen, name=name, file=file,
+        _check_agreement(program, record.time, drive, tol, test.control, specimen, name=name, file=file,
                          where=label, csv=table["data"])
         return Run(name, program, data, csv_path, from_program=True, slide=slide,
-                   conditions=conditions)
-    history = from_samples(data.time, drive, tolerance=tol, file=str(csv_path), name=test.control)
+                   conditions=conditions, notes=notes)
+    history = from_samples(record.time, drive, tolerance=tol, file=str(csv_path), name=test.control,
+                           hint="" if fmt.plain else " (or set [data] preload)")
     _check_drive(history, quantity, specimen, file=str(csv_path), where=f"{test.control} column")
     if slide is not None:
         _check_slide(slide, history, file=file, where=f"{label} slide")
-    return Run(name, history, data, csv_path, slide=slide, conditions=conditions)
+    return Run(name, history, data, csv_path, slide=slide, conditions=conditions, notes=notes)
 
 
 #: a measured drive may depart from its program by this fraction of the program's peak
@@ -479,16 +399,17 @@ def load_experiment(path) -> Experiment:
     noise = None
     if "noise" in doc:
         noise = _positive(doc["noise"], specimen.force_dimension, file=file, where="noise")
+    fmt = parse_format(doc["data"], file=file) if "data" in doc else DataFormat()
     runs = doc["runs"]
     if not isinstance(runs, list) or not runs:
         raise InputError("no runs", file=file, where="runs",
                          fix='add at least one [[runs]] table with name and data or program')
-    out = [_run(t, i, specimen, test, noise, path=path) for i, t in enumerate(runs)]
+    out = [_run(t, i, specimen, test, noise, path=path, fmt=fmt) for i, t in enumerate(runs)]
     names = [r.name for r in out]
     dup = next((n for n in names if names.count(n) > 1), None)
     if dup is not None:
         raise InputError(f"two runs are named {dup!r}", file=file, where="[[runs]]", fix="give every run its own name")
-    return Experiment(name, specimen, test, tuple(out), noise, path)
+    return Experiment(name, specimen, test, tuple(out), noise, path, None if fmt.plain else fmt)
 
 
 # ----------------------------------------------------------------------------- writing
@@ -529,7 +450,8 @@ def write_experiment(exp: Experiment, path) -> Path:
         if run.from_program or run.data is None:
             entry["program"] = run.history.to_program(exp.drive_quantity)
         if run.data is not None:
-            same = run.source is not None and run.source.parent.resolve() == path.parent.resolve()
+            same = (run.source is not None and exp.data_format is None      # a tester's file: the
+                    and run.source.parent.resolve() == path.parent.resolve())  # curve is rewritten
             csv_name = run.source.name if same else f"{path.stem}_{_slug(run.name)}.csv"
             while csv_name in used:
                 csv_name = csv_name[:-4] + "_.csv"

@@ -16,7 +16,8 @@ solution leaves the model's validity (UnphysicalStateWarning, e.g. closed pores)
 the log; the warning itself is raised only when the optimum does so too.
 
 Standard errors: covariance (J^T J)^-1 of the sigma-weighted Jacobian in theta, times
-max(1, reduced chi^2) (so a visible misfit widens them, lmfit's scale_covar), mapped to values
+max(1, reduced chi^2) (so a visible misfit widens them, lmfit's scale_covar), plus the spread
+of a preload's tare (a constant offset of a run, ngcart.stats.offset_covariance), mapped to values
 by the delta method; parameters at a bound get no standard error.
 """
 from __future__ import annotations
@@ -34,7 +35,7 @@ from .model import Biphasic, catalog
 from .modelfile import ModelSpec
 from .sensitivity import ForwardBank, Space, fd_jacobian, sensitivities
 from .setups import MeshOptions
-from .stats import collinearity_index, estimate_noise, information_criteria
+from .stats import collinearity_index, estimate_noise, information_criteria, offset_covariance
 from .tomlio import closest
 
 #: collinearity-index thresholds of the identifiability verdict (Brun et al. 2001)
@@ -72,8 +73,20 @@ def noise_level(experiment, measured, given=None) -> tuple[float, str]:
     """(sigma of the observable, how it was obtained)."""
     if given is not None:
         return float(given), "given by the caller"
+    data = [r.data for r in experiment.runs]
+    block = max(d.block for d in data)
     if experiment.test.control == "displacement" and experiment.noise is not None:
+        if block > 1:        # the file's noise is per raw sample; the fit sees block averages
+            return (float(experiment.noise) / math.sqrt(block),
+                    f"from the experiment file's noise / sqrt({block}) (block averages of {block} samples)")
         return float(experiment.noise), "from the experiment file's noise"
+    if block > 1 and all(d.noise is not None for d in data):
+        m = np.array([d.time.size for d in data], float)
+        sigma = float(np.sqrt(np.sum(m * np.array([d.noise for d in data]) ** 2) / np.sum(m)))
+        if sigma > 0:
+            return sigma, (f"estimated on the raw records before block averaging (1.4826 x median "
+                           f"absolute deviation of the local deviations), / sqrt({block}) for the "
+                           f"block averages of {block} samples")
     curves = [(r.data.time, y) for r, y in zip(experiment.runs, measured)]
     sigma, how = estimate_noise(curves)
     if experiment.test.control == "force" and experiment.noise is not None:
@@ -521,6 +534,9 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     if inner:
         Ji = J[:, inner]
         cov[np.ix_(inner, inner)] = np.linalg.pinv(Ji.T @ Ji) * scale
+    tare = [r.data.tare_sd / sigma for r in experiment.runs]
+    if inner and any(tare):          # a preload's tare is a constant offset of a run's curve
+        cov[np.ix_(inner, inner)] += offset_covariance(J[:, inner], [p.size for p in measured], tare)
     sd_theta = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd_theta, sd_theta)

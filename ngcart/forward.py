@@ -186,9 +186,14 @@ class ForwardModel:
 
     def _observe_curve(self, traj, y, i):
         ts = self.sample_times(i)
-        if ts is traj.time or self.experiment.runs[i].data is None:
+        run = self.experiment.runs[i]
+        if ts is traj.time or run.data is None:
             return y.copy()
-        return interpolate_segments(traj.time, y, ts, self.experiment.runs[i].history.breakpoints)
+        blocks = run.data.block_times
+        if blocks is not None:      # block averages (ngcart.datafile): the model's mean per block
+            return interpolate_segments(traj.time, y, blocks.ravel(),
+                                        run.history.breakpoints).reshape(blocks.shape).mean(axis=1)
+        return interpolate_segments(traj.time, y, ts, run.history.breakpoints)
 
     def jacobian(self, values: dict, names, *, log_names=(), rel_step: float = 1e-5,
                  central: bool = False, method: str = "auto"):

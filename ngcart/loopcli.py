@@ -54,6 +54,10 @@ def _inputs(args):
     from .experiment import load_experiment
     from .modelfile import load_model
     experiment = load_experiment(args.experiment)
+    log = _log(args)
+    for note in (n for r in experiment.runs for n in r.notes):   # what a tester's file needed
+        if log:
+            log(note)
     spec = load_model(args.model, catalog)
     free = tuple(n.strip() for n in args.free.split(",") if n.strip()) if args.free else None
     noise = None if args.noise is None else _noise(args.noise, experiment)

@@ -189,12 +189,13 @@ def simplify(t: np.ndarray, v: np.ndarray, tolerance: float) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
-def from_samples(times, values, *, tolerance=None, file=None, name="value") -> LoadHistory:
+def from_samples(times, values, *, tolerance=None, file=None, name="value", hint="") -> LoadHistory:
     """History from a measured drive signal, simplified to max deviation ``tolerance``.
 
     Times must be finite, strictly increasing and start at t = 0 (to 1e-9 of the span).
     The drive must start unloaded: ``|values[0]| <= tolerance`` (it is then set to exactly 0).
-    Default tolerance: 1e-3 x peak |value|. ``name`` labels the signal in messages.
+    Default tolerance: 1e-3 x peak |value|. ``name`` labels the signal in messages, ``hint``
+    ends their fixes.
     """
     t, v = check_samples(times, values, file=file, names=("time", name))
     peak = float(np.max(np.abs(v)))
@@ -204,10 +205,10 @@ def from_samples(times, values, *, tolerance=None, file=None, name="value") -> L
     tol = 1e-3 * peak if tolerance is None else float(tolerance)
     if abs(t[0]) > 1e-9 * (t[-1] - t[0]):
         raise InputError(f"data must start at t = 0, but the first time is {t[0]:.10g} s", file=file,
-                         where="line 2", fix="subtract the start time from the time column")
+                         where="line 2", fix=f"subtract the start time from the time column{hint}")
     if abs(v[0]) > tol:
         raise InputError(f"the drive must start unloaded at t = 0, but the {name} is {v[0]:.10g}", file=file,
-                         where="line 2", fix=f"subtract that offset (tare) from the {name} column")
+                         where="line 2", fix=f"subtract that offset (tare) from the {name} column{hint}")
     t, v = t.copy(), v.copy()
     t[0], v[0] = 0.0, 0.0
     idx = simplify(t, v, tol)

@@ -243,3 +243,21 @@ def information_criteria(chi2: float, n: int, p: int) -> dict:
     BIC = chi^2 + p ln n; also the reduced chi^2 = chi^2 / (n - p)."""
     return {"chi2": chi2, "aic": chi2 + 2 * p, "bic": chi2 + p * math.log(max(n, 1)),
             "reduced_chi2": chi2 / max(n - p, 1)}
+
+
+def offset_covariance(J, sizes, offset_sd) -> np.ndarray:
+    """Covariance of the least-squares parameters caused by an unknown constant offset of each
+    run's data (e.g. a tare estimated from a preload): ``J`` the sigma-weighted Jacobian of the
+    residuals (rows: the runs' points in order, ``sizes`` per run), ``offset_sd`` each run's
+    offset standard error over sigma.  A shift c of run r's data moves the estimate by
+    -(J^T J)^-1 J_r^T 1 c, so the covariance adds sum_r s_r^2 a_r a_r^T with a_r = (J^T J)^-1 J_r^T 1.
+    """
+    J = np.asarray(J, float)
+    inv = np.linalg.pinv(J.T @ J)
+    out = np.zeros((J.shape[1], J.shape[1]))
+    start = 0
+    for size, sd in zip(sizes, offset_sd):
+        a = inv @ J[start:start + size].sum(axis=0)
+        out += sd ** 2 * np.outer(a, a)
+        start += size
+    return out

@@ -46,6 +46,24 @@ def _profile(strain_sign=1.0, depth_scale=1.0, n=10):
     return "depth [-],strain [-]\n" + "".join(f"{float(a) * depth_scale!r},{float(b)!r}\n" for a, b in zip(x, e))
 
 
+TESTER_DATA = """
+[data]
+columns = { time = "Time (s)", displacement = "Position (mm)", force = "Load (kN)" }
+force_sign = "tension-positive"
+displacement_sign = "tension-positive"
+preload = "auto"
+"""
+
+
+def _tester_csv(header="Time (s),Position (mm),Load (kN)"):
+    """A tester's file: a 2 s preload hold at 0.01 N, then 0.15 mm over 5 s, tension-positive."""
+    t = np.arange(0, 20.01, 0.1)
+    u = np.clip(t - 2, 0, 5) * 0.03
+    f = 0.01 + 3 * u
+    return header + "\n" + "".join(f"{a!r},{10 - b!r},{-c / 1000!r}\n"
+                                   for a, b, c in zip(t.tolist(), u.tolist(), f.tolist()))
+
+
 @pytest.fixture
 def d(tmp_path):
     (tmp_path / "exp.toml").write_text(textwrap.dedent(EXPERIMENT))
@@ -54,6 +72,9 @@ def d(tmp_path):
                                        + '[[runs]]\nname = "measured"\ndata = "m.csv"\n')
     (tmp_path / "model.toml").write_text(textwrap.dedent(MODEL))
     (tmp_path / "m.csv").write_text(_csv())
+    (tmp_path / "tester.toml").write_text(textwrap.dedent(EXPERIMENT).split("[[runs]]")[0]
+                                          + TESTER_DATA + '[[runs]]\nname = "measured"\ndata = "t.csv"\n')
+    (tmp_path / "t.csv").write_text(_tester_csv())
     (tmp_path / "p.csv").write_text(_profile())
     (tmp_path / "afile").write_text("x")
     (tmp_path / "folder").mkdir()
@@ -75,6 +96,8 @@ FIT = ["fit", "{d}/fit.toml", "--model", "{d}/model.toml", "--out", "{d}/fit", "
        "--accuracy", "fast"]
 SYN = ["synth", "{d}/exp.toml", "--model", "{d}/model.toml", "--out", "{d}/syn", "--order", "1",
        "--layers", "4"]
+TST = ["simulate", "{d}/tester.toml", "--model", "{d}/model.toml", "--out", "{d}/out", "--quiet"]
+T = "tester.toml"
 DP = ["depth-profile", "{d}/p.csv", "--out", "{d}/dp"]
 BINARY = b"\x00\x01\x02binary\xff"
 LATIN1 = "name = \"plug caf\xe9\"\n".encode("latin-1")
@@ -193,6 +216,46 @@ CASES = [
         '[parameters]', '[model.fibrils]\nsmoothing = 0.01\n[parameters]')}, "[model.fibrils]"),
     ("model-binary", SIM, {"model.toml": BINARY}, "model.toml: is a binary file"),
     ("model-toml-syntax", SIM, {"model.toml": "[parameters\nE = 1\n"}, "model.toml"),
+    # --- a tester's file ([data]) --------------------------------------------------------------
+    ("data-unknown-key", TST, exp_edit("preload =", "preloads =", T), "[data]: unknown key 'preloads'"),
+    ("data-not-a-table", TST, {T: lambda t: "data = 3\n" + sub(t, TESTER_DATA, "\n")},
+     "tester.toml: [data]: data = 3 is not a table"),
+    ("data-columns-quantity", TST, exp_edit("force = \"Load", "load = \"Load", T), "[data] columns"),
+    ("data-columns-number", TST, exp_edit('force = "Load (kN)"', "force = 3", T), "[data] columns"),
+    ("data-units-number", TST, exp_edit("preload", "units = { force = 3 }\npreload", T), "[data] units"),
+    ("data-column-not-in-header", TST, exp_edit("Load (kN)", "Load (N)", T),
+     "t.csv: line 1: the force column 'Load (N)' ([data] columns) is not in the header"),
+    ("data-column-ambiguous", TST, {"t.csv": lambda t: sub(t, "Load (kN)", "Load (kN),Load (kN)").replace(
+        "\n", ",0\n").replace("(kN),0\n", "(kN)\n", 1)}, "is ambiguous"),
+    ("data-column-no-unit", TST, {**exp_edit("Load (kN)", "Load", T),
+                                 "t.csv": lambda t: sub(t, "Load (kN)", "Load")}, "has no unit"),
+    ("data-column-unknown-unit", TST, {**exp_edit("Load (kN)", "Load (kNN)", T),
+                                      "t.csv": lambda t: sub(t, "Load (kN)", "Load (kNN)")},
+     "t.csv: line 1, column 'Load (kNN)'"),
+    ("data-unit-disagrees", TST, exp_edit("preload", 'units = { force = "N" }\npreload', T),
+     "the unit is ambiguous"),
+    ("data-force-sign-value", TST, exp_edit('force_sign = "tension-positive"', 'force_sign = "tension"', T),
+     "[data] force_sign"),
+    ("data-force-sign-forgotten", TST, exp_edit('force_sign = "tension-positive"\n', "", T),
+     'force_sign = "tension-positive" in the experiment file\'s [data]'),
+    ("data-displacement-sign-forgotten", TST, exp_edit('displacement_sign = "tension-positive"\n', "", T),
+     'displacement_sign = "tension-positive" in [data]'),
+    ("data-preload-word", TST, exp_edit('preload = "auto"', 'preload = "yes"', T), "[data] preload"),
+    ("data-preload-negative", TST, exp_edit('preload = "auto"', 'preload = "-1 s"', T), "[data] preload"),
+    ("data-preload-after-end", TST, exp_edit('preload = "auto"', 'preload = "1 h"', T),
+     "[data] preload: the preload ends at 3600 s, but the record runs from 0 to 20 s"),
+    ("data-preload-missing", TST, exp_edit('preload = "auto"\n', "", T), "or set [data] preload"),
+    ("data-block-zero", TST, exp_edit("preload", "block = 0\npreload", T), "[data] block"),
+    ("data-block-float", TST, exp_edit("preload", "block = 2.5\npreload", T), "[data] block"),
+    ("data-block-too-large", TST, exp_edit("preload", "block = 100\npreload", T),
+     "t.csv: [data] block: run 'measured' has 181 samples: fewer than 12 blocks of 100"),
+    ("data-delimiter-two", TST, exp_edit("preload", 'delimiter = "ab"\npreload', T), "[data] delimiter"),
+    ("data-delimiter-wrong", TST, exp_edit("preload", 'delimiter = ";"\npreload', T),
+     "t.csv: line 1: columns are not separated by ';'"),
+    ("data-skip-lines-negative", TST, exp_edit("preload", "skip_lines = -1\npreload", T),
+     "[data] skip_lines"),
+    ("data-skip-lines-all", TST, exp_edit("preload", "skip_lines = 500\npreload", T),
+     "[data] skip_lines: skip_lines = 500 skips all"),
     # --- the solver's set-up ------------------------------------------------------------------
     ("maxh-too-fine", ["simulate", "{d}/exp.toml", "--model", "{d}/model.toml", "--out", "{d}/o",
                        "--quiet", "--maxh", "1e-5"], {}, "--maxh", ),

@@ -7,7 +7,10 @@ the base model, write its results to ``out/<specimen>/`` and, last, ``out/<speci
 (atomically: written to a temporary file, then renamed) with the settings it was computed with
 and its summary row.  A batch started again skips every specimen whose ``done.json`` matches its
 settings (the experiment file's and the model file's content, mesh, tolerance, loop options),
-so an interrupted batch resumes where it stopped.  A specimen that fails (bad input, solver
+so an interrupted batch resumes where it stopped; the specimen that was in progress continues
+from its forward solves in ``out/<specimen>/checkpoints/`` (ngcart.journal: the same result).
+Its results replace an earlier run's there without partial or stale files (ngcart.outdir).
+A specimen that fails (bad input, solver
 failure) is reported in its row and not marked done; the batch goes on.  After every specimen the
 summary across specimens is rewritten atomically: ``summary.csv`` (verdict, effects found,
 rms/noise, held-out rms/noise, every parameter's value and standard error with its unit) and
@@ -110,7 +113,10 @@ def improve_specimen(task) -> dict:
         res = choose(exp, spec, accuracy=settings.accuracy, maxh=settings.maxh, order=settings.order,
                      rtol=settings.rtol, layers=settings.layers, jit=settings.jit)
         options = MeshOptions(maxh=res.maxh, order=res.order, layers=res.layers).check()
-        bank = ForwardBank(exp, options, rtol=res.rtol, jit=res.jit, resolution=res.summary())
+        from .journal import SolveJournal        # a batch started again continues a specimen
+        journal = SolveJournal(out / "checkpoints" / "solves", resume=True)
+        bank = ForwardBank(exp, options, rtol=res.rtol, jit=res.jit, resolution=res.summary(),
+                           journal=journal)
         fit_kw = None
         if settings.noise:
             from .units import to_internal
@@ -118,10 +124,12 @@ def improve_specimen(task) -> dict:
             fit_kw = {"noise": to_internal(settings.noise, dim, where="--noise"), "noise_source": "--noise"}
         imp = improve(exp, spec, free=settings.free, bank=bank, max_stages=settings.max_stages,
                       cross_validate=settings.cross_validate, fit_kw=fit_kw)
-        imp.write(out)
+        from .outdir import publish
+        publish(out, imp.write)
         row.update(summary_row(imp), status="done", wall_time_s=round(time.perf_counter() - t0, 3),
                    cpu_time_s=round(time.process_time() - c0, 3))
         write_json(out / DONE, {"settings": marker, "row": row})
+        journal.finish()
     except NgcartError as e:
         row.update(status="failed", error=str(e), wall_time_s=round(time.perf_counter() - t0, 3),
                    cpu_time_s=round(time.process_time() - c0, 3))

@@ -274,6 +274,7 @@ def run_summary(result, force_unit: str) -> dict:
 def cmd_simulate(args) -> int:
     from .experiment import load_experiment
     from .modelfile import load_model, registry_catalog
+    from .outdir import publish
     from .results import plot_curves, write_json, write_prediction_csv
 
     experiment = load_experiment(args.experiment)
@@ -316,52 +317,39 @@ def cmd_simulate(args) -> int:
                                   layers=res.layers, jit=res.jit, progress=not args.quiet,
                                   log=log, **kw)
     res = dataclasses.replace(res, integrands=integrands[0] if integrands else "")
-    out.mkdir(parents=True, exist_ok=True)
     unit = experiment.specimen.force_unit
-    write_prediction_csv(out / "prediction.csv", results, unit)
-    indentation = [r for r in results if r.outputs.get("table")]
-    write_json(out / "summary.json", {
-        "ngcart_version": version(),
-        "experiment": {"name": experiment.name, "file": experiment.path,
-                       "geometry": experiment.specimen.geometry, "kind": experiment.test.kind,
-                       "control": experiment.test.control},
-        "model": model_summary(spec, registry_catalog),
-        "mesh": {"maxh_mm": res.maxh, "order": res.order},
-        "resolution": res.summary(),
-        "runs": [run_summary(r, unit) for r in results],
-    })
-    written = ["prediction.csv", "summary.json", plot_curves(out / "force.png", results, experiment).name]
-    if experiment.test.control == "force":  # creep: the displacement is the response
-        written.append(plot_curves(out / "displacement.png", results, experiment, "displacement").name)
-    if indentation:
-        from .outputs import write_indentation_files
-        written += write_indentation_files(out, indentation)
-    swollen = {r.run: {k: r.outputs["swelling"][k] for k in ("time", "displacement", "force")}
-               for r in results if r.outputs.get("swelling")}
-    if swollen:                     # the free-swelling pre-step of every run (ngcart.solver.swelling)
-        from .outputs import write_tables_csv
-        write_tables_csv(out / "swelling.csv", swollen, {"displacement": "mm", "force": unit})
-        written.append("swelling.csv")
-    removed = _remove_stale(out, written)
+
+    def write(stage):
+        write_prediction_csv(stage / "prediction.csv", results, unit)
+        indentation = [r for r in results if r.outputs.get("table")]
+        write_json(stage / "summary.json", {
+            "ngcart_version": version(),
+            "experiment": {"name": experiment.name, "file": experiment.path,
+                           "geometry": experiment.specimen.geometry, "kind": experiment.test.kind,
+                           "control": experiment.test.control},
+            "model": model_summary(spec, registry_catalog),
+            "mesh": {"maxh_mm": res.maxh, "order": res.order},
+            "resolution": res.summary(),
+            "runs": [run_summary(r, unit) for r in results],
+        })
+        written = ["prediction.csv", "summary.json", plot_curves(stage / "force.png", results, experiment).name]
+        if experiment.test.control == "force":  # creep: the displacement is the response
+            written.append(plot_curves(stage / "displacement.png", results, experiment, "displacement").name)
+        if indentation:
+            from .outputs import write_indentation_files
+            written += write_indentation_files(stage, indentation)
+        swollen = {r.run: {k: r.outputs["swelling"][k] for k in ("time", "displacement", "force")}
+                   for r in results if r.outputs.get("swelling")}
+        if swollen:                     # the free-swelling pre-step of every run (ngcart.solver.swelling)
+            from .outputs import write_tables_csv
+            write_tables_csv(stage / "swelling.csv", swollen, {"displacement": "mm", "force": unit})
+            written.append("swelling.csv")
+        return written
+    written, removed = publish(out, write)
     if not args.quiet:
         print(f"ngcart: wrote {', '.join(written)} to {out}"
               + (f" (removed {', '.join(removed)} of an earlier run)" if removed else ""))
     return 0
-
-
-#: every file ``ngcart simulate`` may write into --out (a later run removes those it does not
-#: rewrite, so no stale file of another run stays beside the new results)
-SIMULATE_FILES = ("prediction.csv", "summary.json", "force.png", "displacement.png",
-                  "indentation.csv", "profiles.csv", "contact.png")
-
-
-def _remove_stale(out: Path, written) -> list:
-    removed = []
-    for name in SIMULATE_FILES:
-        if name not in written and (out / name).is_file():
-            (out / name).unlink()
-            removed.append(name)
-    return removed
 
 
 # ----------------------------------------------------------------------------- effects
@@ -506,8 +494,7 @@ def main(argv=None) -> int:
 
 def _resume_hint(args) -> str:
     out = getattr(args, "out", None)
-    if getattr(args, "command", None) == "simulate" and out is not None \
-            and (Path(out) / "checkpoints").is_dir():
+    if hasattr(args, "resume") and out is not None and (Path(out) / "checkpoints").is_dir():
         return f"; continue with the same command and --resume (checkpoints in {out}/checkpoints)"
     return ""
 

@@ -47,8 +47,11 @@ class ForwardModel:
     """``ForwardModel(experiment, model)``; ``predict(values)``, ``jacobian(values, names)``."""
 
     def __init__(self, experiment, model, options: MeshOptions = MeshOptions(), *,
-                 rtol: float = 1e-4, newton_tol: float = 1e-10, jit: bool = False, executor=None):
+                 rtol: float = 1e-4, newton_tol: float = 1e-10, jit: bool = False, executor=None,
+                 journal=None):
         self.experiment, self.model, self.options = experiment, model, options
+        #: ngcart.journal.SolveJournal: solves stored and replayed (a resumable loop), or None
+        self.journal = journal
         self.rtol, self.newton_tol = rtol, newton_tol
         self.jit = jit
         self._problem = None             # built on first use (not at all when workers solve the runs)
@@ -88,6 +91,7 @@ class ForwardModel:
         view.evaluations = 0
         view._tangents = self._tangents
         view.remote = None if self.remote is None else self.remote.subset(indices)
+        view.journal = self.journal
         return view
 
     # -- data ------------------------------------------------------------------------------
@@ -144,16 +148,40 @@ class ForwardModel:
         return traj, pred, jac
 
     def _solve_all(self, adapt: bool, names) -> list:
-        """solve_run of every run, here or on the remote workers (same results)."""
+        """solve_run of every run, here or on the remote workers (same results); with a journal,
+        the solves it holds are read back instead (ngcart.journal)."""
         grids = [None if (adapt or g is None) else g for g in self.grids]
-        if self.remote is None:
-            return [self.solve_run(i, grids[i], names) for i in range(len(self.experiment.runs))]
-        out = self.remote.solve(dict(self.model.values), grids, names)
+        n = len(self.experiment.runs)
+        out = [None] * n
+        keys = [None] * n
+        if self.journal is not None:
+            setup = self._setup()
+            keys = [self.journal.key(setup, run, self.model.values, grids[i], names)
+                    for i, run in enumerate(self.experiment.runs)]
+            out = [self.journal.get(k) for k in keys]
+        todo = [i for i in range(n) if out[i] is None]
+        if todo and self.remote is None:
+            for i in todo:
+                out[i] = self.solve_run(i, grids[i], names)
+                if self.journal is not None:          # stored at once: an interruption keeps it
+                    self.journal.put(keys[i], out[i])
+        elif todo:
+            out = self.remote.solve(dict(self.model.values), grids, names)
+            if self.journal is not None:
+                for i in todo:
+                    self.journal.put(keys[i], out[i])
         for i, (traj, _, _) in enumerate(out):
             if grids[i] is None:
                 self.grids[i] = traj.time
             self.trajectories[i] = traj
         return out
+
+    def _setup(self) -> str:
+        """What every solve depends on besides its run and values (the journal's key)."""
+        m, e = self.model, self.experiment
+        return repr((m.kinematics, tuple(m.effect_names), repr(m.options), repr(self.options),
+                     self.rtol, self.newton_tol, self.jit, self.control, repr(e.specimen),
+                     repr(e.test)))
 
     def _observe(self, traj, i):
         return self._observe_curve(traj, traj.force if self.observable == "force" else traj.delta, i)

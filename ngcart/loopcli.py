@@ -38,6 +38,9 @@ def _loop_args(p):
                    help='noise sigma of the observable, e.g. "0.005 N" (default: the experiment '
                         "file's noise, else estimated from the data)")
     resolution_args(p)
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run of the same command from DIR/checkpoints "
+                        "(every forward solve it finished is read back: the same result)")
     p.add_argument("--workers", type=_workers, default=1, metavar="N",
                    help="solve the runs of the experiment in N worker processes (default 1: here)")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
@@ -84,12 +87,38 @@ def _bank(args, experiment, spec):
     if getattr(args, "workers", 1) > 1 and len(experiment.runs) > 1:
         from .executor import ProcessExecutor
         executor = ProcessExecutor(min(args.workers, len(experiment.runs)))
-    bank = ForwardBank(experiment, options, rtol=res.rtol, jit=res.jit, executor=executor)
+    bank = ForwardBank(experiment, options, rtol=res.rtol, jit=res.jit, executor=executor,
+                       journal=_journal(args))
     integrands = bank.get(spec.kinematics, spec.effects, spec.options).problem.integrands
     if log:
         log(f"integrands: {integrands} ({res.jit_reason})")
     bank.resolution = dataclasses.replace(res, integrands=integrands).summary()
     return bank
+
+
+def _journal(args):
+    """The loop's checkpoints: DIR/checkpoints/solves (ngcart.journal); --resume keeps them."""
+    from .journal import SolveJournal
+    journal = SolveJournal(Path(args.out) / "checkpoints" / "solves", resume=args.resume)
+    if args.resume and not journal.found:
+        import warnings
+        warnings.warn(f"--resume: nothing to resume in {journal.folder}; starting afresh", stacklevel=2)
+    elif journal.found and not args.quiet:
+        print(f"ngcart: resuming: {journal.found} finished forward solves in {journal.folder}",
+              flush=True)
+    return journal
+
+
+def _publish(args, bank, write, report: str) -> int:
+    """Write the results (ngcart.outdir.publish), print the report, delete the checkpoints."""
+    from .outdir import publish
+    names, removed = publish(args.out, write)
+    print(report)
+    print(f"ngcart: wrote {', '.join(names)} to {args.out}"
+          + (f" (removed {', '.join(removed)} of an earlier run)" if removed else ""))
+    if bank.journal is not None:
+        bank.journal.finish()
+    return 0
 
 
 def _noise(text: str, experiment) -> float:
@@ -137,10 +166,7 @@ def cmd_fit(args) -> int:
     experiment, spec, free, noise, bank = _inputs(args)
     res = fit(experiment, spec, free, noise=noise, noise_source="--noise" if noise else None,
               bank=bank, log=_log(args))
-    names = res.write(args.out)
-    print(res.report())
-    print(f"ngcart: wrote {', '.join(names)} to {args.out}")
-    return 0
+    return _publish(args, bank, res.write, res.report())
 
 
 # ----------------------------------------------------------------------------- diagnose
@@ -168,10 +194,7 @@ def cmd_diagnose(args) -> int:
     res = fit(experiment, spec, free, noise=noise, noise_source="--noise" if noise else None,
               bank=bank, optimize=args.fitted is None, log=_log(args))
     dx = diagnose(res, log=_log(args))
-    names = res.write(args.out) + dx.write(args.out)
-    print(dx.report())
-    print(f"ngcart: wrote {', '.join(names)} to {args.out}")
-    return 0
+    return _publish(args, bank, lambda stage: res.write(stage) + dx.write(stage), dx.report())
 
 
 # ----------------------------------------------------------------------------- improve
@@ -200,10 +223,7 @@ def cmd_improve(args) -> int:
     imp = improve(experiment, spec, free=free, bank=bank, max_stages=args.max_stages,
                   cross_validate=not args.no_held_out,
                   fit_kw={"noise": noise, "noise_source": "--noise"} if noise else None, log=_log(args))
-    names = imp.write(args.out)
-    print(imp.report())
-    print(f"ngcart: wrote {', '.join(names)} to {args.out}")
-    return 0
+    return _publish(args, bank, imp.write, imp.report())
 
 
 # ----------------------------------------------------------------------------- batch

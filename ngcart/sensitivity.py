@@ -49,8 +49,10 @@ class ForwardBank:
 
     def __init__(self, experiment, options: MeshOptions = MeshOptions(), *, rtol: float = 1e-4,
                  newton_tol: float = 1e-10, jit: bool = False, resolution: dict | None = None,
-                 executor=None):
+                 executor=None, journal=None):
         self.experiment, self.options = experiment, options
+        #: ngcart.journal.SolveJournal shared by every forward model (a resumable loop), or None
+        self.journal = journal
         self.rtol, self.newton_tol, self.jit = rtol, newton_tol, jit
         #: how the resolution was chosen (ngcart.resolution.Chosen.summary()), for the reports
         self.resolution = resolution
@@ -69,7 +71,8 @@ class ForwardBank:
                 model = Biphasic(kinematics, tuple(effects), options=options)
                 self._fix_mesh(model)
                 fm = ForwardModel(self.experiment, model, self.options, rtol=self.rtol,
-                                  newton_tol=self.newton_tol, jit=self.jit, executor=self.executor)
+                                  newton_tol=self.newton_tol, jit=self.jit, executor=self.executor,
+                                  journal=self.journal)
             self._models[key] = fm
         return self._models[key]
 
@@ -94,7 +97,7 @@ class ForwardBank:
         runs = tuple(root.experiment.runs[i] for i in indices)
         sub = ForwardBank(dataclasses.replace(root.experiment, runs=runs), root.options, rtol=root.rtol,
                           newton_tol=root.newton_tol, jit=root.jit, resolution=root.resolution,
-                          executor=root.executor)
+                          executor=root.executor, journal=root.journal)
         sub._parent, sub._indices = root, indices
         return sub
 

@@ -406,8 +406,8 @@ def test_stale_files_of_another_run_are_removed(d, capsys, fake_solver):
     (out / "notes.txt").write_text("the user's")
     code, stdout, err = run(d, capsys, SIM[:-1])
     assert code == 0 and "removed indentation.csv, profiles.csv, contact.png of an earlier run" in stdout
-    assert sorted(p.name for p in out.iterdir()) == ["force.png", "notes.txt", "prediction.csv",
-                                                     "summary.json"]
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
+        "force.png", "notes.txt", "prediction.csv", "summary.json"]       # (.ngcart-outputs: hidden)
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")

@@ -1,0 +1,130 @@
+"""Checkpoints of the loop (ngcart.journal): a fit or an improve interrupted after any forward
+solve, continued by the same command with --resume, writes the uninterrupted result (every
+number of fit.json / improve.json but the wall times, and the model files, identical); a
+damaged checkpoint is named; the results replace an earlier command's in --out."""
+import json
+import re
+
+import pytest
+
+import ngcart.forward
+from ngcart.cli import main
+from ngcart.hidden import HiddenCase, experiment, synthetic
+from ngcart.synth import write_synthetic
+
+CASE = HiddenCase("base", experiment("confined-compression", (5.0, 50.0)), (), dict(E=0.5, k0=0.02),
+                  dict(E=0.4, k0=0.03))
+MODEL = '[model]\nkinematics = "small"\n[parameters]\nE = "0.4 MPa"\nk0 = "0.03 mm^4/(N s)"\n'
+
+
+@pytest.fixture(scope="module")
+def d(tmp_path_factory):
+    d = tmp_path_factory.mktemp("loop")
+    write_synthetic(synthetic(CASE, seed=3), d / "data")
+    (d / "model.toml").write_text(MODEL)
+    return d
+
+
+def _argv(d, command, out, *extra):
+    more = ["--max-stages", "1", "--no-held-out"] if command == "improve" else []
+    return [command, str(d / "data" / "experiment.toml"), "--model", str(d / "model.toml"),
+            "--out", str(d / out), "--accuracy", "fast", "--quiet", *more, *extra]
+
+
+def _result(folder, command):
+    """The result files of ``command`` in ``folder`` with the wall times taken out."""
+    main_json = {"fit": "fit.json", "improve": "improve.json"}[command]
+    text = re.sub(r'"wall_time_s": [0-9.e+-]+', '"wall_time_s": 0', (folder / main_json).read_text())
+    model = {"fit": "fitted_model.toml", "improve": "final_model.toml"}[command]
+    return json.loads(text), (folder / model).read_text()
+
+
+@pytest.fixture(scope="module")
+def reference(d):
+    out = {}
+    for command in ("fit", "improve"):
+        assert main(_argv(d, command, f"ref_{command}")) == 0
+        out[command] = _result(d / f"ref_{command}", command)
+    return out
+
+
+def _interrupt_after(monkeypatch, n):
+    """KeyboardInterrupt (as from Ctrl-C) at the n-th forward solve of a run."""
+    real = ngcart.forward.ForwardModel.solve_run
+    calls = {"n": 0}
+
+    def solve_run(self, *a, **kw):
+        calls["n"] += 1
+        if calls["n"] == n:
+            raise KeyboardInterrupt
+        return real(self, *a, **kw)
+    monkeypatch.setattr(ngcart.forward.ForwardModel, "solve_run", solve_run)
+    return calls
+
+
+#: the fit takes 10 forward solves of a run (5 evaluations of 2 runs), the improve 30
+@pytest.mark.parametrize("command, n", [("fit", 1), ("fit", 6), ("improve", 5), ("improve", 28)])
+def test_an_interrupted_loop_resumes_to_the_identical_result(d, reference, monkeypatch, capsys,
+                                                             command, n):
+    out = d / f"cut_{command}_{n}"
+    _interrupt_after(monkeypatch, n)
+    assert main(_argv(d, command, out.name)) == 130
+    err = capsys.readouterr().err
+    assert "continue with the same command and --resume" in err
+    visible = sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
+    assert visible == ["checkpoints"], visible                 # no result of the unfinished run
+    stored = len(list((out / "checkpoints" / "solves").glob("*.solve")))
+    assert stored == n - 1
+    monkeypatch.undo()
+    code = main(_argv(d, command, out.name, "--resume"))
+    assert code == 0
+    assert _result(out, command) == reference[command]
+    assert not (out / "checkpoints").exists()                  # the journal is deleted at the end
+
+
+def _interrupted_fit(d, monkeypatch, name, n):
+    """--out ``name`` of a fit interrupted at its n-th forward solve."""
+    _interrupt_after(monkeypatch, n)
+    assert main(_argv(d, "fit", name)) == 130
+    monkeypatch.undo()
+    return d / name
+
+
+def test_resume_reads_back_instead_of_solving(d, monkeypatch, capsys):
+    """The solves of an interrupted fit are not computed again on --resume."""
+    out = _interrupted_fit(d, monkeypatch, "count", 6)
+    calls = _interrupt_after(monkeypatch, 10 ** 9)
+    assert main(_argv(d, "fit", out.name, "--resume")) == 0
+    monkeypatch.undo()
+    fresh = _interrupt_after(monkeypatch, 10 ** 9)
+    assert main(_argv(d, "fit", "count_fresh")) == 0
+    assert (calls["n"], fresh["n"]) == (fresh["n"] - 5, 10)
+
+
+def test_a_damaged_checkpoint_is_named(d, monkeypatch, capsys):
+    out = _interrupted_fit(d, monkeypatch, "damaged", 3)
+    victim = sorted((out / "checkpoints" / "solves").glob("*.solve"))[0]
+    victim.write_bytes(victim.read_bytes()[:40])                 # truncated
+    capsys.readouterr()
+    assert main(_argv(d, "fit", out.name, "--resume")) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{victim}: --resume: the file is damaged" in err and "Fix: delete it" in err
+
+
+def test_without_resume_the_checkpoints_of_an_earlier_run_are_dropped(d, monkeypatch, capsys):
+    out = _interrupted_fit(d, monkeypatch, "fresh", 4)
+    calls = _interrupt_after(monkeypatch, 10 ** 9)
+    assert main(_argv(d, "fit", out.name)) == 0
+    assert calls["n"] > 3 and "resuming" not in capsys.readouterr().out
+
+
+def test_results_replace_those_of_an_earlier_command(d, reference, capsys):
+    """improve, then fit, into one folder: only the fit's files (and the user's) are left."""
+    out = d / "ref_improve"
+    (out / "notes.txt").write_text("the user's")
+    assert main(_argv(d, "fit", out.name)) == 0
+    assert "(removed final_model.toml, improve.json, improve_error.png, improve_fits.png, stage0 of " \
+           "an earlier run)" in capsys.readouterr().out
+    names = sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
+    assert names == ["fit.json", "fit_ramp_50_s_to_5.png", "fit_ramp_5_s_to_5.png", "fitted_model.toml",
+                     "notes.txt"]

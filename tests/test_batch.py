@@ -155,3 +155,36 @@ def test_a_bad_specimen_fails_in_its_row_not_the_batch(specimens, tmp_path, caps
         (row,) = list(csv.DictReader(f))
     assert row["status"] == "failed" and "experiment.toml" in row["error"] and "Fix:" in row["error"]
     assert not (tmp_path / "out" / "broken" / "done.json").exists()
+
+
+def test_an_interrupted_batch_continues_its_specimen_to_the_same_result(specimens, monkeypatch, capsys):
+    """Ctrl-C at the 7th forward solve of a specimen's improve; the batch started again replays
+    the 6 finished solves (ngcart.journal) and writes the uninterrupted row and improve.json."""
+    import json
+    import re
+
+    import ngcart.forward
+    d = specimens
+    args = [str(d / "specimen1" / "experiment.toml"), "--model", str(d / "base.toml"), "--serial",
+            "--max-stages", "1", "--no-held-out", "--quiet", *MESH]
+    assert main(["batch", *args, "--out", str(d / "b_ref")]) == 0
+    real, calls = ngcart.forward.ForwardModel.solve_run, {"n": 0}
+
+    def solve_run(self, *a, **kw):
+        calls["n"] += 1
+        if calls["n"] == 7:
+            raise KeyboardInterrupt
+        return real(self, *a, **kw)
+    monkeypatch.setattr(ngcart.forward.ForwardModel, "solve_run", solve_run)
+    assert main(["batch", *args, "--out", str(d / "b_cut")]) == 130
+    assert len(list((d / "b_cut" / "specimen1" / "checkpoints" / "solves").glob("*.solve"))) == 6
+    assert not (d / "b_cut" / "specimen1" / "improve.json").exists()
+    calls["n"] = -10 ** 9                                       # no more interruptions
+    assert main(["batch", *args, "--out", str(d / "b_cut")]) == 0
+    assert rows(d / "b_cut" / "summary.csv") == rows(d / "b_ref" / "summary.csv")
+
+    def result(folder):
+        text = (folder / "improve.json").read_text()
+        return json.loads(re.sub(r'"wall_time_s": [0-9.e+-]+', '"wall_time_s": 0', text))
+    assert result(d / "b_cut" / "specimen1") == result(d / "b_ref" / "specimen1")
+    assert not (d / "b_cut" / "specimen1" / "checkpoints").exists()

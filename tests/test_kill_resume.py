@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from test_resume_confined import EXPERIMENT
+from test_simulate_indentation import EXPERIMENT as INDENTATION_SHORT
 
 REPO = Path(__file__).resolve().parents[1]
 SIGNALS = [signal.SIGINT, signal.SIGTERM, signal.SIGKILL]
@@ -31,21 +32,9 @@ THREE_RUNS = EXPERIMENT + textwrap.dedent('''
     program = [{ ramp = "0.15 mm", over = "20 s" }, { hold = "30 s" }]
 ''')
 #: a plane-strain strip indented and slid (321 steps at rtol 1e-4: six checkpoints, ~15 s)
-INDENTATION = '''
-name = "strip under a cylinder"
-[specimen]
-geometry = "plane-strain"
-thickness = "1.5 mm"
-width = "12 mm"
-indenter_radius = "5 mm"
-[test]
-kind = "indentation"
-control = "displacement"
-[[runs]]
-name = "indent and slide"
-program = [{ ramp = "0.1 mm", over = "1 s" }, { hold = "20 s" }]
-slide = [{ hold = "1 s" }, { to = "1 mm", over = "4 s" }, { to = "0 mm", over = "4 s" }]
-'''
+INDENTATION = (textwrap.dedent(INDENTATION_SHORT)
+               .replace('{ hold = "1 s" }]\nslide', '{ hold = "20 s" }]\nslide')
+               .replace('over = "0.5 s" }', 'over = "4 s" }'))
 MODEL = '[parameters]\nE = "0.44 MPa"\nnu = 0.125\nk0 = "0.02943 mm^4/(N s)"\n'
 
 

@@ -377,6 +377,8 @@ WARNINGS = [
     ("fit-noise-huge", ["fit", "{d}/fit.toml", "--model", "{d}/model.toml", "--out", "{d}/fit",
                         "--accuracy", "fast", "--quiet", "--noise", "5 N", "--free", "E"], {},
      "--noise: sigma 5 N is 0.83 of the largest measured force"),
+    ("fit-resume-nothing", FIT + ["--resume", "--free", "E", "--noise", "1 N"], {},
+     "--resume: nothing to resume in"),
 ]
 
 

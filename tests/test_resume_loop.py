@@ -111,6 +111,17 @@ def test_a_damaged_checkpoint_is_named(d, monkeypatch, capsys):
     assert err.count("\n") == 1 and f"{victim}: --resume: the file is damaged" in err and "Fix: delete it" in err
 
 
+def test_a_checkpoint_under_another_name_is_refused(d, monkeypatch, capsys):
+    """A solve copied over another's file (same format, wrong key) is not replayed."""
+    out = _interrupted_fit(d, monkeypatch, "copied", 4)
+    first, second = sorted((out / "checkpoints" / "solves").glob("*.solve"))[:2]
+    second.write_bytes(first.read_bytes())
+    capsys.readouterr()
+    assert main(_argv(d, "fit", out.name, "--resume")) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{second}: --resume: the file is not the solve its name says" in err
+
+
 def test_without_resume_the_checkpoints_of_an_earlier_run_are_dropped(d, monkeypatch, capsys):
     out = _interrupted_fit(d, monkeypatch, "fresh", 4)
     calls = _interrupt_after(monkeypatch, 10 ** 9)

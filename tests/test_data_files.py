@@ -151,3 +151,19 @@ def test_a_file_without_preload_handling_names_the_preload_option(files):
     files[1].with_name("noauto.toml").write_text(text)
     with pytest.raises(InputError, match=r"must start unloaded.*or set \[data\] preload"):
         load_experiment(files[1].with_name("noauto.toml"))
+
+
+def test_a_preload_under_force_control_tares_the_displacement():
+    """Force control: the drive (force) holds at the preload, the displacement's offset at the
+    hold's end is the tare; both are counted from there, the time from the hold's last sample."""
+    t = np.arange(0, 30.0001, 0.01)
+    force = np.where(t < 5, 0.05, 0.05 + 0.02 * (t - 5))
+    rng = np.random.default_rng(2)
+    disp = 0.3 + np.where(t < 5, 0.0, 0.001 * (t - 5)) + rng.normal(0, 1e-5, t.size)
+    record, data, notes = condition(Measured(t, disp, force), DataFormat(preload="auto"), "force",
+                                    file="f", run="creep")
+    assert record.time[0] == 0 and record.time[-1] == pytest.approx(25.0)
+    assert record.force[0] == 0 and record.force[-1] == pytest.approx(0.5)
+    assert abs(record.displacement[0]) < 5e-5 and data.tare_sd == pytest.approx(1e-5 / math.sqrt(251), rel=0.2)
+    assert "(501 samples): force held at 0.05 N, displacement 0.2999" in notes[0]
+    assert "(the tare, mean of its last 251 samples)" in notes[0]

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .moves import moves_for, score
+from .moves import fit_records, moves_for, score
 from .stats import format_p, whiteness
 
 PHASES = {"displacement": ("ramp/peak", "early relaxation", "late relaxation", "equilibrium"),
@@ -192,7 +192,9 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = F
         if log:
             log(m)
 
-    cands = [score(fit, m, check_null=check_null, log=note) for m in moves_for(fit, candidates)]
+    records = fit_records(fit)          # the fit's states, replayed by every score test
+    cands = [score(fit, m, check_null=check_null, log=note, records=records)
+             for m in moves_for(fit, candidates)]
     cands.sort(key=lambda c: (c.log10_p, -c.statistic, c.name))
     for i, c in enumerate(cands):
         c.rank = i + 1

@@ -120,7 +120,6 @@ class ForwardModel:
         """(trajectory, observable at the sample times, Jacobian or None) of run ``i`` at the
         model's current values: ``grid`` replays a time grid (None adapts), ``names`` adds the
         tangent-linear sensitivities to those parameters.  Stores the grid and trajectory."""
-        run = self.experiment.runs[i]
         tl = None
         if names is not None:
             from .solver.tangent import TangentLinear
@@ -128,20 +127,79 @@ class ForwardModel:
             if names not in self._tangents:
                 self._tangents[names] = TangentLinear(self.problem, names)
             tl = self._tangents[names]
-        if hasattr(self.problem, "configure_run"):     # per-run device set-up (indenter path)
-            self.problem.configure_run(run)
-        traj = integrate(self.problem, run.history, control=self.control, rtol=self.rtol,
-                         newton_tol=self.newton_tol, times=grid, tangent=tl)
+        traj = self._integrate(i, grid, tl)
         if grid is None:
             self.grids[i] = traj.time
         self.trajectories[i] = traj
         pred = self._observe(traj, i)
         jac = None
         if tl is not None:
-            curves = tl.force if self.observable == "force" else tl.delta
-            cols = [self._observe_curve(traj, np.asarray(curves[n]), i) for n in names]
-            jac = np.column_stack(cols) if cols else np.zeros((len(pred), 0))
+            jac = self._sensitivity_columns(traj, tl, names, i)
+            if not names:
+                jac = np.zeros((len(pred), 0))
         return traj, pred, jac
+
+    def _integrate(self, i, grid, tangent, **kw):
+        run = self.experiment.runs[i]
+        if hasattr(self.problem, "configure_run"):     # per-run device set-up (indenter path)
+            self.problem.configure_run(run)
+        return integrate(self.problem, run.history, control=self.control, rtol=self.rtol,
+                         newton_tol=self.newton_tol, times=grid, tangent=tangent, **kw)
+
+    def _sensitivity_columns(self, traj, tl, names, i):
+        curves = tl.force if self.observable == "force" else tl.delta
+        cols = [self._observe_curve(traj, np.asarray(curves[n]), i) for n in names]
+        return np.column_stack(cols) if cols else None
+
+    # -- sensitivities at a null by replay ---------------------------------------------------
+    def replay_supported(self, other: "ForwardModel | None" = None) -> bool:
+        """True when :meth:`null_jacobian` applies: a platen device solved by the plain Newton
+        (no contact active set), a start that does not depend on the parameters, stored grids
+        for every run, and (``other``: the model whose records are replayed) the same unknowns."""
+        from .setups import pre_swells
+        if any(g is None for g in self.grids) or pre_swells(self.experiment.test, self.model):
+            return False
+        prob = self.problem
+        if hasattr(prob, "make_newton"):
+            return False
+        return other is None or (other.problem.ndof == prob.ndof and other.problem.blocks == prob.blocks)
+
+    def record(self, values: dict) -> list:
+        """Per run the (state, residual) of every step on the stored grids at ``values``, solved
+        in this process (what :meth:`null_jacobian` of a moved structure replays)."""
+        self.model.set(**values)
+        out = []
+        for i in range(len(self.experiment.runs)):
+            rec = []
+            self._integrate(i, self.grids[i], None, record=rec)
+            out.append(rec)
+        return out
+
+    def null_jacobian(self, values: dict, names, steps, records, recorded=None) -> list:
+        """Per run d prediction / d value of each of ``names`` at ``values`` -- where they sit at
+        nulls that reproduce the model whose :meth:`record` is ``records`` -- by replaying its
+        states (:class:`ngcart.solver.tangent.NullReplay`, value steps ``steps``) on the stored
+        grids: no Newton iteration.  ``recorded``: the forward model that recorded them (its
+        factorised tangents serve when its model is linear).  Shape per run (n_samples_i, len(names))."""
+        from .solver.tangent import NullReplay
+        names = tuple(names)
+        out = [np.zeros((len(self.sample_times(i)), len(names))) for i in range(len(self.experiment.runs))]
+        try:
+            for j, (name, h) in enumerate(zip(names, steps)):
+                self.model.set(**dict(values, **{name: values[name] + h}))
+                key = ("null", name)
+                if key not in self._tangents:          # its forms are built once
+                    self._tangents[key] = NullReplay(
+                        self.problem, name, h, records[0], newton_tol=self.newton_tol,
+                        recorded=None if recorded is None else recorded.problem)
+                tl = self._tangents[key]
+                for i in range(len(self.experiment.runs)):
+                    tl.value_step, tl.replay = h, records[i]
+                    traj = self._integrate(i, self.grids[i], tl, replay=records[i])
+                    out[i][:, j] = self._sensitivity_columns(traj, tl, (name,), i)[:, 0]
+        finally:
+            self.model.set(**values)
+        return out
 
     def _solve_all(self, adapt: bool, names) -> list:
         """solve_run of every run, here or on the remote workers (same results)."""

@@ -206,13 +206,14 @@ def effect_ranks(diagnosis) -> dict:
     return out
 
 
-def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
-    """Synthesise, run the loop, and summarise (see the module doc)."""
+def run_case(case: HiddenCase, *, seed: int | None = None, log=None, executor=None) -> dict:
+    """Synthesise, run the loop, and summarise (see the module doc); ``executor``
+    (:mod:`ngcart.executor`): the runs of every forward model are solved as its tasks."""
     from .improve import improve
     from .sensitivity import ForwardBank
     data = synthetic(case, seed=seed)
     t0 = time.perf_counter()
-    bank = ForwardBank(data, case.options, rtol=case.rtol, jit=case.jit)
+    bank = ForwardBank(data, case.options, rtol=case.rtol, jit=case.jit, executor=executor)
     imp = improve(data, base_spec(case), bank=bank, candidates=builtin_effects(), log=log)
     wall = time.perf_counter() - t0
     first = imp.stages[0].diagnosis

@@ -19,7 +19,11 @@ A move changes the model structure and frees parameters; each is scored by the s
                artificial-nesting test of non-nested models: Atkinson 1970, JRSS B 32:323;
                Davidson & MacKinnon 1981, Econometrica 49:781), one degree of freedom, two-sided.
 
-Sensitivities of the prediction to the tested parameters come from finite differences on the
+Sensitivities of the prediction to the tested parameters come from the fit's own states: the
+moved structure at the null reproduces them, so its sensitivity recursion runs along the
+recorded states and the tangents factorised there, with no Newton iteration
+(:meth:`ngcart.forward.ForwardModel.null_jacobian`; the parameter term by one residual
+difference), where the device allows it (platen devices); else from finite differences on the
 fit's frozen time grids with a forward model of the moved structure (built once per structure
 in the fit's ForwardBank).  A parameter whose prediction leaves its null only quadratically
 (``Param.null_order`` 2, e.g. the Donnan pressure ~ c_F0^2) is tested in q = (value - null)^2,
@@ -306,15 +310,18 @@ def _scanned(move: Move, params) -> tuple[str | None, tuple]:
     return None, ()
 
 
-def score(fit, move: Move, *, check_null: bool = False, log=None) -> Candidate:
-    """Score test of ``move`` against the fitted model ``fit`` (see the module doc)."""
+def score(fit, move: Move, *, check_null: bool = False, log=None, records=None) -> Candidate:
+    """Score test of ``move`` against the fitted model ``fit`` (see the module doc);
+    ``records``: see :func:`_score_at` (default: computed here when a replay applies)."""
     params = catalog(move.effects, move.options)
+    records = records or fit_records(fit)
     name, values = _scanned(move, params) if not move.blend else (None, ())
     if not values:
-        return _score_at(fit, move, check_null=check_null, log=log)
+        return _score_at(fit, move, check_null=check_null, log=log, records=records)
     import dataclasses
     scored = [_score_at(fit, dataclasses.replace(move, start=dict(move.start, **{name: v})),
-                        check_null=check_null and i == 0, log=log) for i, v in enumerate(values)]
+                        check_null=check_null and i == 0, log=log, records=records)
+              for i, v in enumerate(values)]
     ok = [c for c in scored if c.error is None]
     if not ok:
         return scored[0]
@@ -350,8 +357,29 @@ def _quadratic_column(fm, values, name, prm, base, jac, j):
         jac[i][:, j] = (p - b) / (h * h)
 
 
-def _score_at(fit, move: Move, *, check_null: bool = False, log=None) -> Candidate:
-    """The score test of ``move`` with its nuisances at ``move.start``."""
+#: the parameter step (in the test's theta = value / scale) of the replayed sensitivities: the
+#: residual difference is exact for a residual affine in the parameter, O(step) otherwise
+REPLAY_STEP = 1e-6
+
+
+def fit_records(fit):
+    """A callable returning (once computed, then cached) the fit's states on its grids (see
+    :meth:`ngcart.forward.ForwardModel.record`): what the score tests replay."""
+    cache = []
+
+    def get():
+        if not cache:
+            fm = fit.bank.get(fit.kinematics, fit.effects, fit.options)
+            fm.grids = [None if g is None else g.copy() for g in fit.grids]
+            cache.append(fm.record(fit.values))
+        return cache[0]
+    return get
+
+
+def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=None) -> Candidate:
+    """The score test of ``move`` with its nuisances at ``move.start``; ``records`` (from
+    :func:`fit_records`): the sensitivities replay the fit's states instead of re-solving
+    (:meth:`ngcart.forward.ForwardModel.null_jacobian`), where the structure allows it."""
     runs = [len(t) for t in fit.times]
     n = sum(runs)
     empty = [np.zeros(k) for k in runs]
@@ -377,8 +405,21 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None) -> Candida
             # the null reproduces the fitted model, so the fit's prediction (same grids) is the base
             # of the difference quotient; check_null replays the null to verify that (one more run)
             base = fm.predict(values, adapt=False) if check_null else fit.prediction
-            _, jac = fd_jacobian(fm, values, space, base=base, log=log)
             dv = space.dvalue_dtheta(values)
+            linear_names = [n for n in move.tested if params[n].null_order != 2]
+            fitted = fit.bank.get(fit.kinematics, fit.effects, fit.options)
+            if linear_names and records is not None and fm.replay_supported(fitted):
+                # replay the fit's states: d prediction / d theta with theta steps REPLAY_STEP
+                cols = fm.null_jacobian(values, linear_names,
+                                        [REPLAY_STEP * dv[move.tested.index(n)] for n in linear_names],
+                                        records(), fitted)
+                jac = [np.zeros((len(b), len(move.tested))) for b in base]
+                for k, tested in enumerate(linear_names):
+                    j = move.tested.index(tested)
+                    for i, c in enumerate(cols):
+                        jac[i][:, j] = c[:, k] * dv[j]
+            else:
+                _, jac = fd_jacobian(fm, values, space, base=base, log=log)
             for j, name in enumerate(move.tested):
                 if params[name].null_order == 2:
                     _quadratic_column(fm, values, name, params[name], base, jac, j)

@@ -93,3 +93,30 @@ def test_force_control_creep_phases_and_estimated_noise():
     dx = diagnose(res, candidates=["depth_modulus"])
     assert set(dx.where["runs"][0]["phases"]) == set(PHASES["force"])
     assert dx.verdict == "noise", dx.report()
+
+
+def test_replayed_null_sensitivities_match_finite_differences():
+    """The score tests' sensitivities from the fit's replayed states (no Newton iteration)
+    against finite differences on the frozen grids (a full re-solve per parameter): the
+    statistic within 1e-4 relative and the signature within 1e-3 of its peak (fd's own noise is
+    ~1e-4, ngcart.sensitivity), for a nonlinear effect and one with internal variables."""
+    import dataclasses
+
+    from ngcart.moves import _score_at, fit_records, moves_for
+    from ngcart.setups import MeshOptions
+    options = MeshOptions(order=1, layers=6)
+    case = HiddenCase("replay", experiment("confined-compression", (5.0, 50.0)), ("strain_permeability",),
+                      dict(E=0.5, k0=0.02, M=3.0), dict(E=0.4, k0=0.03), options=options, rtol=1e-3)
+    data = synthetic(case)
+    res = fit(data, base_spec(case), bank=ForwardBank(data, options, rtol=1e-3))
+    records = fit_records(res)
+    moves = {m.effect: m for m in moves_for(res, ["strain_permeability", "viscoelastic"])}
+    moves["viscoelastic"] = dataclasses.replace(moves["viscoelastic"],
+                                                start=dict(moves["viscoelastic"].start, tau1=10.0))
+    for effect, move in moves.items():
+        fd = _score_at(res, move)                       # no records: finite differences
+        replayed = _score_at(res, move, records=records)
+        assert fd.error is None and replayed.error is None
+        assert abs(replayed.statistic - fd.statistic) < 1e-4 * fd.statistic, effect
+        a, b = np.concatenate(replayed.signature), np.concatenate(fd.signature)
+        assert np.max(np.abs(a - b)) < 1e-3 * np.max(np.abs(b)), effect

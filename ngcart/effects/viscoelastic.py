@@ -143,6 +143,8 @@ def _updater(stored, H, Se_now, Se1, dt, g, tau):
     flat = CF(tuple(h[i, j] for i in range(3) for j in range(3))).Compile()
 
     def update():
+        if g.Get() == 0.0 and not stored.vec.FV().NumPy().any():
+            return                  # an off branch with no history stays zero (A 0 + 0 dS = 0)
         x = dt.Get() / tau.Get()
         A.Set(math.exp(-x))
         B.Set(g.Get() * (-math.expm1(-x) / x))

@@ -874,7 +874,7 @@ class ActiveSetNewton(Newton):
         rep.reason = f"no convergence in {self.maxit} iterations (last correction {corr:.2e})"
         return rep
 
-    def solve(self, free, *, scales: dict, key=None) -> NewtonReport:
+    def solve(self, free, *, scales: dict, key=None, sensitivities: bool = False) -> NewtonReport:
         prob = self.problem
         total = NewtonReport(converged=False)
         frozen = prob.freeze_active_set()

@@ -4,6 +4,14 @@ The tangent is NGSolve's exact linearisation of the residual (``AssembleLineariz
 convergence is quadratic.  When the discrete problem is linear (small strain, linear effects)
 the factorised matrix depends only on the step parameter theta and the set of free dofs: it is
 cached and reused, so a step costs one residual evaluation and one back-substitution.
+
+Nonlinear problems (``lagged``): the first iteration of a step whose cache key (step
+coefficients, parameter values) equals the previous step's reuses that step's last factorised
+tangent (a chord iteration), the next one factorises at the new iterate, and an iteration after
+a contracting one reuses the tangent again; so a step usually costs one factorisation instead
+of two, and the tangent the sensitivities take (``last_inverse``) is still one factorised at a
+Newton iterate of the step.  Convergence stays tested on every correction (a chord contraction
+rho = c_k / c_{k-1} predicts the next correction rho c_k).
 """
 from __future__ import annotations
 
@@ -75,9 +83,12 @@ class Newton:
     """
 
     def __init__(self, problem, *, tol: float = 1e-9, maxit: int = 20, solver: str | None = None,
-                 cache_size: int | None = None, predict_convergence: bool = True):
+                 cache_size: int | None = None, predict_convergence: bool = True,
+                 lagged: bool = True):
         self.problem, self.tol, self.maxit = problem, tol, maxit
         self.predict_convergence = predict_convergence
+        self.lagged = lagged
+        self._lag = None                 # (key, free, factorised tangent) of the last fresh one
         self.solver = solver or getattr(problem, "solver", None) or default_solver(problem.ndof)
         self.linear = problem.model.linear
         self._cache: OrderedDict = OrderedDict()
@@ -106,8 +117,10 @@ class Newton:
                 self._cache.popitem(last=False)
         return inv
 
-    #: matrix entries (nonzeros, a proxy for factor memory) the factorisation cache may hold
-    CACHE_ENTRIES = 3e7
+    #: matrix entries (nonzeros, a proxy for factor memory) the factorisation cache may hold;
+    #: 1e8 holds every step coefficient of a confined fit's three runs (230 at 400 dofs: at 3e7
+    #: the cache held 158, and a replay of the same runs, cycling through all, missed every one)
+    CACHE_ENTRIES = 1e8
 
     def _cache_limit(self) -> int:
         if self.cache_size is not None:
@@ -151,23 +164,51 @@ class Newton:
         return self.du.FV().NumPy()
 
     # -- iteration --------------------------------------------------------------------------
-    def solve(self, free, *, scales: dict, key=None) -> NewtonReport:
+    def _converged(self, rep, rnorm, reason, fresh, sensitivities, free, key) -> NewtonReport:
+        rep.residuals.append(rnorm)
+        rep.converged, rep.reason = True, reason
+        if sensitivities and not any(fresh):      # only a lagged tangent: factorise here
+            inv, new = self.jacobian(free, key)
+            rep.factorisations += int(new)
+            self.last_inverse = inv
+            if self.lagged and not self.linear and key is not None:
+                self._lag = (key, free, inv)
+        return rep
+
+    def solve(self, free, *, scales: dict, key=None, sensitivities: bool = False) -> NewtonReport:
+        """Newton iterations from the current state; ``sensitivities``: the caller propagates
+        tangent-linear sensitivities with ``last_inverse``, so a step that converged on a
+        tangent lagged from an earlier step gets one factorised at its solution."""
         prob = self.problem
         x = prob.gf.vec
         xn = x.FV().NumPy()
         free_np = self._free_mask(free)
         rep = NewtonReport(converged=False)
         rnorm = self.residual(x, free_np)
+        lag = self._lag
+        chord = (self.lagged and not self.linear and key is not None and lag is not None
+                 and lag[0] == key and lag[1] is free)
+        inv = lag[2] if chord else None
+        fresh = []                          # per iteration: tangent factorised at its iterate
         for it in range(1, self.maxit + 1):
             rep.residuals.append(rnorm)
             if not math.isfinite(rnorm):
                 rep.reason = "residual is not finite"
                 return rep
-            inv, new = self.jacobian(free, key)
+            if not chord:
+                inv, new = self.jacobian(free, key)
+                rep.factorisations += int(new)
+                if self.lagged and not self.linear and key is not None:
+                    self._lag = (key, free, inv)
+            fresh.append(not chord)
             self.last_inverse = inv         # the tangent-linear sensitivities reuse it
-            rep.factorisations += int(new)
             dun = self._solve_du(inv)
             if not np.all(np.isfinite(dun)):
+                if chord:                   # retry the iteration with a fresh tangent
+                    chord = False
+                    fresh.pop()
+                    rep.residuals.pop()
+                    continue
                 rep.reason = "singular or ill-conditioned tangent (correction not finite)"
                 return rep
             corr = self._corr(scales)
@@ -183,27 +224,31 @@ class Newton:
                 alpha /= 2
             rnorm = new_norm
             rep.iterations = it
-            if corr * alpha < self.tol and alpha == 1.0:
-                rep.residuals.append(rnorm)
-                rep.converged = True
-                return rep
-            # quadratic regime: with C = c_k / c_{k-1}^2 the next correction would be C c_k^2; when
-            # that is far below tol the update just made is converged (saves the last
-            # factorisation, the most expensive part of a nonlinear step)
-            if self.predict_convergence and len(rep.corrections) >= 2 and alpha == 1.0 \
-                    and rep.corrections[-2] > 0:
-                contraction = corr / rep.corrections[-2] ** 2
-                if corr < 0.1 * rep.corrections[-2] and contraction * corr ** 2 < 0.01 * self.tol:
-                    rep.residuals.append(rnorm)
-                    rep.converged = True
-                    rep.reason = "quadratic convergence predicted below tolerance"
-                    return rep
-            # round-off floor: the correction stopped shrinking within 1000 x tol
-            if len(rep.corrections) > 2 and corr < 1e3 * self.tol \
+            # a chord correction understates the error by 1/(1 - rho): a tenth of the tolerance
+            if corr * alpha < (0.1 if chord else 1.0) * self.tol and alpha == 1.0:
+                return self._converged(rep, rnorm, "", fresh, sensitivities, free, key)
+            prev = rep.corrections[-2] if len(rep.corrections) >= 2 else None
+            if self.predict_convergence and alpha == 1.0 and prev:
+                if not chord and fresh[-2]:
+                    # quadratic regime: with C = c_k / c_{k-1}^2 the next correction would be
+                    # C c_k^2; when that is far below tol the update just made is converged
+                    # (saves the last factorisation, the most expensive part of a nonlinear step)
+                    predicted = corr / prev ** 2 * corr ** 2
+                else:
+                    # a chord iteration (or a fresh one after it) contracts linearly: rho c_k
+                    predicted = corr / prev * corr
+                if corr < 0.1 * prev and predicted < 0.01 * self.tol:
+                    return self._converged(rep, rnorm, "convergence predicted below tolerance",
+                                           fresh, sensitivities, free, key)
+            # round-off floor: the correction stopped shrinking within 1000 x tol (between two
+            # fresh tangents: a chord iteration's slow contraction is not a floor)
+            if len(rep.corrections) > 2 and fresh[-1] and fresh[-2] and corr < 1e3 * self.tol \
                     and corr > 0.3 * rep.corrections[-2]:
-                rep.residuals.append(rnorm)
-                rep.converged = True
-                rep.reason = "stagnated at round-off level"
-                return rep
+                return self._converged(rep, rnorm, "stagnated at round-off level", fresh,
+                                       sensitivities, free, key)
+            # the next iteration keeps this tangent when it has just contracted strongly (the
+            # tangent of a nearby iterate then serves as well), else factorises afresh
+            chord = (self.lagged and not self.linear and key is not None and alpha == 1.0
+                     and prev is not None and corr < 0.1 * prev)
         rep.reason = f"no convergence in {self.maxit} iterations (last correction {corr:.2e})"
         return rep

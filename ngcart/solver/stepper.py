@@ -83,7 +83,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
               order: int = 2, dt0: float | None = None, dt_max: float | None = None,
               newton_tol: float = NEWTON_TOL, max_cutbacks: int = 8, scales: dict | None = None,
               progress=None, on_step=None, times=None, tangent=None, checkpoint=None,
-              resume=None) -> Trajectory:
+              resume=None, record=None, replay=None) -> Trajectory:
     """Integrate ``problem`` over ``history`` (a :class:`ngcart.protocol.LoadHistory`).
 
     control: "displacement" (history gives delta(t), mm) or "force" (history gives F(t) of the
@@ -98,6 +98,10 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     the integrator's state (a dict of floats, lists and arrays, with the device's own state from
     ``problem.state_dict()``) for the caller to store when it chooses.  resume: such a state;
     the integration continues from it as if it had not stopped.
+    record: a list that gets (state vector, residual vector at it) of every accepted step.
+    replay: such a list, with ``times`` its grid and a ``tangent``: no Newton iteration, every
+    step takes the recorded state and the tangent factorised there
+    (:class:`ngcart.solver.tangent.NullReplay`).
     """
     if control not in ("displacement", "force"):
         raise ValueError(f"control must be 'displacement' or 'force', not {control!r}")
@@ -130,6 +134,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     if grid is not None:
         _check_grid(grid, bps)
         t_end = float(grid[-1])
+    if replay is not None and (grid is None or tangent is None or len(replay) != len(grid) - 1):
+        raise ValueError("replay needs its time grid (times) and a tangent, one state per step")
     if resume is not None:
         if grid is not None or tangent is not None:
             raise ValueError("resume works with adaptive steps and without sensitivities")
@@ -149,6 +155,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
                 "seg_ts": list(seg_ts), "seg_obs": list(seg_obs),
                 "seg_xs": [v.copy() for v in seg_xs], "device": problem.state_dict(),
                 "min_J": (watch.minimum, watch.time)}
+    # with sensitivities, the step's tangent must be one factorised in the step (Newton.solve)
+    newton_kw = {"sensitivities": True} if tangent is not None else {}
     max_step = getattr(problem, "max_step", None)
     weights = getattr(problem, "time_error_weights", None)
     wall0 = time.perf_counter()
@@ -186,8 +194,13 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             else:
                 problem.set_delta(load)
             key = (round(theta, 14), round(h, 14), force_control, tuple(problem.model.values.values()))
+            if replay is not None:
+                x[:] = replay[steps][0]
+                newton.last_inverse = tangent.factorisation(newton, free, key)
+                rep = NewtonReport(converged=True)
+                break
             try:
-                rep = newton.solve(free, scales=scales["blocks"], key=key)
+                rep = newton.solve(free, scales=scales["blocks"], key=key, **newton_kw)
             except LINEAR_SOLVER_ERRORS as e:   # e.g. a singular matrix in the factorisation
                 rep = NewtonReport(converged=False, reason=f"the linear solver failed: {e}")
             if rep.converged:
@@ -222,6 +235,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         # accept
         t = tn
         steps += 1
+        if record is not None:
+            record.append((x.copy(), newton.res.FV().NumPy().copy()))
         if tangent is not None:
             tangent.step(newton.last_inverse, free)
         problem.accept()

@@ -136,7 +136,8 @@ class Diagnosis:
                       "order, release a shape constant, switch a form) at the values that reproduce "
                       "the fit, after projecting out the fitted parameters' sensitivities; one-sided "
                       "where the null is a bound; a non-nested form switch as the blend toward the "
-                      "matched new form; sensitivities by finite differences on frozen time grids; "
+                      "matched new form; sensitivities from the fit's states replayed at the null (platen "
+                      "devices; ngcart.moves) or by finite differences on frozen time grids; "
                       "significance threshold alpha / number of moves (Bonferroni)",
             "log": list(self.log),
         }

@@ -20,7 +20,14 @@ rtol 3e-4) unless --quick (order 1, 6 layers, rtol 1e-3).
 Targets (issue 17): the fit under 30 s, diagnose under 0.5x the fit.  The machine is shared:
 wall times are noisy, so the CPU time (this process plus its workers) is printed too.
 
+--indentation: instead, ``improve`` on the slow test's case (ngcart.hidden.INDENTATION_CASES,
+fibrils hidden, three indentation runs with withdrawal; tests/test_hidden_indentation.py), the
+runs solved by --workers worker processes: prints the wall and CPU time of the synthesis and of
+the loop, the verdict, the moves and the recovered parameters +- stderr (target: the loop
+<= 10 min wall on this 2-core machine; the full-resolution figures: docs/hidden_effects.md).
+
     python studies/bench_fit.py [--quick] [--workers 2]
+    python studies/bench_fit.py --indentation [--workers 2]
 """
 from __future__ import annotations
 
@@ -53,7 +60,11 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--workers", type=int, default=2, help="worker processes of the parallel pass (1: none)")
+    ap.add_argument("--indentation", action="store_true",
+                    help="improve on the fibril-hidden indentation case instead (slow)")
     args = ap.parse_args()
+    if args.indentation:
+        return indentation(args.workers)
     options = MeshOptions(order=1, layers=6) if args.quick else MeshOptions(order=2, layers=12)
     rtol = 1e-3 if args.quick else 3e-4
     case = HiddenCase("bench", experiment("confined-compression", (5.0, 25.0, 100.0)), ("strain_permeability",),
@@ -90,6 +101,36 @@ def main():
     print(f"targets (best of the above): fit < 30 s: {'met' if best_fit < 30 else 'NOT met'} "
           f"({best_fit:.1f} s); diagnose < 0.5 x fit: {'met' if t_dx < 0.5 * best_fit else 'NOT met'} "
           f"({t_dx / best_fit:.2f} x)")
+
+
+def indentation(workers: int):
+    """``improve`` on the fibril-hidden indentation case; prints its figures."""
+    from ngcart.hidden import INDENTATION_CASES, run_case
+    case = INDENTATION_CASES["fibrils (indentation, 3 speeds)"]
+    clk = Clock()
+
+    def log(msg):
+        w, c = clk.read()
+        print(f"  [{w:7.1f} s wall, {c:7.1f} s CPU, load {os.getloadavg()[0]:.1f}] {msg}", flush=True)
+
+    print(f"{case.name}: mesh {case.options}, rtol {case.rtol}, workers {workers}, "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores", flush=True)
+    if workers > 1:
+        with ProcessExecutor(min(workers, len(case.experiment.runs))) as ex:
+            result = run_case(case, log=log, executor=ex)
+    else:
+        result = run_case(case, log=log)
+    wall, cpu = clk.read()
+    final = result["improvement"].final.fit
+    print(f"improve (fibrils hidden, indentation): loop {result['wall_time']:.1f} s wall; synthesis + "
+          f"loop {wall:.1f} s wall, {cpu:.1f} s CPU; verdict {result['verdict']}; moves {result['moves']}; "
+          f"rms/noise {result['before']:.3f} -> {result['after']:.3f}; load average {os.getloadavg()[0]:.1f}")
+    for n in final.free:
+        se = final.stderr.get(n)
+        truth = case.truth.get(n)
+        print(f"  {n} = {final.values[n]:.6g} +/- {se if se is None else f'{se:.3g}'}"
+              + (f" (truth {truth:g})" if truth is not None else ""))
+    print(f"target <= 600 s wall for the loop: {'met' if result['wall_time'] <= 600 else 'NOT met'}")
 
 
 def multilevel(data, spec, options, rtol, coarse, direct, executor, label) -> float:

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .moves import moves_for, score
+from .moves import fit_records, moves_for, score
 from .stats import format_p, whiteness
 
 PHASES = {"displacement": ("ramp/peak", "early relaxation", "late relaxation", "equilibrium"),
@@ -136,7 +136,8 @@ class Diagnosis:
                       "order, release a shape constant, switch a form) at the values that reproduce "
                       "the fit, after projecting out the fitted parameters' sensitivities; one-sided "
                       "where the null is a bound; a non-nested form switch as the blend toward the "
-                      "matched new form; sensitivities by finite differences on frozen time grids; "
+                      "matched new form; sensitivities from the fit's states replayed at the null (platen "
+                      "devices; ngcart.moves) or by finite differences on frozen time grids; "
                       "significance threshold alpha / number of moves (Bonferroni)",
             "log": list(self.log),
         }
@@ -192,7 +193,9 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = F
         if log:
             log(m)
 
-    cands = [score(fit, m, check_null=check_null, log=note) for m in moves_for(fit, candidates)]
+    records = fit_records(fit)          # the fit's states, replayed by every score test
+    cands = [score(fit, m, check_null=check_null, log=note, records=records)
+             for m in moves_for(fit, candidates)]
     cands.sort(key=lambda c: (c.log10_p, -c.statistic, c.name))
     for i, c in enumerate(cands):
         c.rank = i + 1

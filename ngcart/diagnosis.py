@@ -18,7 +18,10 @@ move as chi^2 - LM; ranked by p-value.
 *Verdict*: when the best move's p-value is below alpha / (number of moves) (Bonferroni):
 "missing-effect" if it adds an effect, "wrong-form" if it changes the form of an effect already
 in the model; else "discrepancy" when the residual is systematic (whiteness rejected: something
-is left that no move explains), else "noise".
+is left that no move explains), unless it is significantly correlated from sample to sample and
+no larger than the noise (rms/noise <= CORRELATED_NOISE_RMS: correlated noise, reported with its
+lag-1 correlation), else "noise".  The score tests allow for serially correlated noise
+(:mod:`ngcart.serial`).
 """
 from __future__ import annotations
 
@@ -27,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .moves import moves_for, score
+from .serial import lag1
 from .stats import format_p, whiteness
 
 PHASES = {"displacement": ("ramp/peak", "early relaxation", "late relaxation", "equilibrium"),
@@ -34,6 +38,10 @@ PHASES = {"displacement": ("ramp/peak", "early relaxation", "late relaxation", "
 #: fraction of a hold's relaxation still to come that ends the early / late phase
 EARLY_END, LATE_END = 0.2, 0.02
 ALPHA = 0.01
+#: a residual that is not white but no larger than the noise (rms/noise at most this) and
+#: significantly correlated from sample to sample is read as correlated noise, not as a
+#: discrepancy: a systematic misfit adds to the noise's variance, correlated noise does not
+CORRELATED_NOISE_RMS = 1.1
 
 
 def phase_labels(history, times, prediction) -> np.ndarray:
@@ -80,13 +88,16 @@ def where(fit, alpha: float = ALPHA) -> dict:
                                 "t_start": float(t[sel][0]), "t_end": float(t[sel][-1])}
         w = whiteness([r], alpha)
         runs.append({"name": run.name, "rms_over_noise": float(np.sqrt(np.mean(r ** 2))),
-                     "n_points": int(r.size), "phases": phases,
+                     "n_points": int(r.size), "phases": phases, "lag1_correlation": lag1(r),
                      "whiteness": {"runs_test_p": w["runs_test"]["p_value"],
                                    "ljung_box_p": w["ljung_box"]["p_value"],
                                    "systematic": w["systematic"]}})
     pooled = whiteness(wres, alpha)
+    rhos = [r["lag1_correlation"] for r in runs]
+    correlated = bool(pooled["systematic"] and any(rhos) and fit.rms_over_noise <= CORRELATED_NOISE_RMS)
     return {"rms_over_noise": fit.rms_over_noise, "runs": runs, "whiteness": pooled,
-            "systematic": pooled["systematic"], "phase_rule":
+            "systematic": pooled["systematic"], "serial_correlation": rhos, "correlated_noise": correlated,
+            "phase_rule":
             f"ramp/loading = drive changing; a hold is split by the fraction of its relaxation still "
             f"to come (fitted curve): early > {EARLY_END:g}, late > {LATE_END:g}, equilibrium <= {LATE_END:g}"}
 
@@ -148,7 +159,13 @@ class Diagnosis:
         w = self.where["whiteness"]
         lines.append(f"    whiteness: runs test p = {w['runs_test']['p_value']:.3g}, Ljung-Box p = "
                      f"{w['ljung_box']['p_value']:.3g} -> "
-                     + ("systematic misfit" if w["systematic"] else "consistent with white noise"))
+                     + ("consistent with correlated noise" if self.where.get("correlated_noise") else
+                        "systematic misfit" if w["systematic"] else "consistent with white noise"))
+        rhos = self.where.get("serial_correlation", [])
+        if any(rhos):
+            lines.append(f"    serial correlation (lag 1, per run): {', '.join(f'{r:.2f}' for r in rhos)}; "
+                         "the moves' statistics allow for the correlation the residual left by each "
+                         "move still has (ngcart.serial)")
         lines.append("[[Where]] rms/noise per run and phase")
         for run in self.where["runs"]:
             ph = ", ".join(f"{k} {v['rms_over_noise']:.2f}" for k, v in run["phases"].items())
@@ -211,7 +228,7 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = F
         if best.predicted_rms_over_noise > 1.5:
             text += ("; even so the misfit would stay well above the noise: another move may be "
                      "needed too, or the misfit is not in the library")
-    elif wh["systematic"]:
+    elif wh["systematic"] and not wh["correlated_noise"]:
         verdict, effect = "discrepancy", None
         text = (f"the misfit is systematic (runs test p = {pooled['runs_test']['p_value']:.2g}, Ljung-Box "
                 f"p = {pooled['ljung_box']['p_value']:.2g}) but no move explains it "
@@ -221,6 +238,12 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = F
         verdict, effect = "noise", None
         text = (f"nothing significant is left: the residual is consistent with white noise and no "
                 f"move reaches p < {threshold:.2g}")
+        if wh["correlated_noise"]:
+            text = (f"nothing significant is left: the residual is not white but serially correlated "
+                    f"(lag-1 correlation {', '.join(f'{r:.2f}' for r in wh['serial_correlation'])} per run) "
+                    f"at rms/noise {fit.rms_over_noise:.2f} <= {CORRELATED_NOISE_RMS:g}, as correlated noise "
+                    f"would be, and no move reaches p < {threshold:.2g} once the tests allow for that "
+                    "correlation")
         if fit.rms_over_noise > 1.3:
             text += (f"; note rms/noise = {fit.rms_over_noise:.2f} > 1: the noise sigma "
                      f"({fit.noise_source}) may be too small")

@@ -25,6 +25,12 @@ A refit after a move (``after``, from the fit ``before``) passes when
    missing one.  ``held_out_only`` tells the loop that only this criterion failed; it may then
    take the move provisionally, to be kept only if a later move makes the held-out error fall
    below the one before it: :mod:`ngcart.improve`.)
+
+Serially correlated noise (:mod:`ngcart.serial`): with a significant lag-1 correlation rho in
+the refit's residual of a run, the standard errors of the new parameters are taken from the
+sandwich C (J^T Omega J) C (AR(1) runs; C = (J^T J)^-1 of the refit's weighted Jacobian), and
+LR is divided by the largest variance ratio of the new parameters' block (the largest
+generalised eigenvalue of C_hac against C); with white residuals nothing changes.
 """
 from __future__ import annotations
 
@@ -32,7 +38,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg as sla
 from scipy import stats as st
+
+from .serial import lag1_runs, sandwich
 
 #: above this |correlation| with another free parameter a new one must be determined to
 #: MAX_RELATIVE_STDERR
@@ -56,13 +65,17 @@ class Gate:
     held_out_after: float | None = None
     reasons: list = field(default_factory=list)
     held_out_only: bool = False           # the held-out criterion is the only one that failed
+    serial_correlation: list = field(default_factory=list)   # lag-1 rho per run of the refit's residual
+    inflation: float = 1.0                # LR was divided by this (serial correlation)
 
     def to_dict(self) -> dict:
         return {"passed": self.passed, "reasons": list(self.reasons), "held_out_only": self.held_out_only,
                 "likelihood_ratio": {"statistic": self.lr, "dof": self.dof, "one_sided": self.one_sided,
                                      "p_value": self.p_value, "threshold": self.threshold},
                 "z_required": self.z_required, "new_parameters": self.parameters,
-                "held_out_rms_over_noise": {"before": self.held_out_before, "after": self.held_out_after}}
+                "held_out_rms_over_noise": {"before": self.held_out_before, "after": self.held_out_after},
+                "serial_correlation": {"lag1_per_run": list(self.serial_correlation),
+                                       "lr_divided_by": self.inflation}}
 
     def summary(self) -> str:
         head = (f"LR {self.lr:.1f} on {self.dof} dof, p = {self.p_value:.2g}"
@@ -70,6 +83,9 @@ class Gate:
                           + (f"{d['stderr']:.2g}" if d["stderr"] is not None else "n/a")
                           + (f" (|z| {abs(d['z']):.1f})" if d["z"] is not None else "")
                           for n, d in self.parameters.items()))
+        if self.inflation > 1.0:
+            head += (f"; serial correlation rho = {', '.join(f'{r:.2f}' for r in self.serial_correlation)}"
+                     f" (LR and z^2 divided by up to {self.inflation:.1f})")
         if self.held_out_after is not None:
             head += f"; held-out rms/noise {self.held_out_before:.3f} -> {self.held_out_after:.3f}"
         if self.passed:
@@ -99,7 +115,8 @@ def check(before, after, candidate, *, threshold: float, alpha: float, held_befo
     new = new_parameters(before, after)
     n, p = after.n_points, len(after.free)
     s2 = max(1.0, after.chi2 / max(n - p, 1))
-    lr = max(before.chi2 - after.chi2, 0.0) / s2
+    rhos, z_scale, infl = serial_factors(after, new)
+    lr = max(before.chi2 - after.chi2, 0.0) / s2 / infl
     dof = 1 if move.blend else max(len(new), 1)
     one_sided = (not move.blend) and any(move.sides)
     pv = lr_p_value(lr, dof, one_sided)
@@ -114,6 +131,8 @@ def check(before, after, candidate, *, threshold: float, alpha: float, held_befo
         v, se = after.values[name], after.stderr.get(name)
         null = move.null.get(name, cat[name].null) if not move.blend else cat[name].null
         ref = null if null is not None else 0.0
+        if se:
+            se = se * z_scale.get(name, 1.0)
         z = (v - ref) / se if se else None
         i = order.index(name)
         row = np.abs(np.asarray(after.correlation, float)[i])
@@ -144,4 +163,19 @@ def check(before, after, candidate, *, threshold: float, alpha: float, held_befo
                        f"{ha:.3f}): the move absorbs misfit but does not predict the runs it was not "
                        "fitted to")
     return Gate(not reasons, lr, dof, one_sided, pv, threshold, z_req, params, hb, ha, reasons,
-                held_out_only=bool(reasons) and not others)
+                held_out_only=bool(reasons) and not others, serial_correlation=rhos, inflation=infl)
+
+
+def serial_factors(fit, new) -> tuple[list, dict, float]:
+    """(rho per run of ``fit``'s residual, stderr factor per new parameter, LR divisor) under
+    AR(1) runs (module doc); (zeros, {}, 1) when every run's residual is white."""
+    runs = [len(t) for t in fit.times]
+    rhos = lag1_runs(np.split(fit.weighted_residual, np.cumsum(runs)[:-1]))
+    inner = [j for j, nm in enumerate(fit.free) if not fit.at_bound.get(nm) and fit.stderr.get(nm)]
+    idx = [inner.index(fit.free.index(nm)) for nm in new if fit.free.index(nm) in inner]
+    if not any(rhos) or not idx:
+        return rhos, {}, 1.0
+    C, Ch = sandwich(np.asarray(fit.jacobian, float)[:, inner], rhos, runs)
+    scale = {fit.free[inner[i]]: math.sqrt(max(1.0, Ch[i, i] / C[i, i])) for i in idx if C[i, i] > 0}
+    ev = sla.eigh(Ch[np.ix_(idx, idx)], C[np.ix_(idx, idx)], eigvals_only=True)
+    return rhos, scale, max(1.0, float(np.max(ev)))

@@ -53,7 +53,7 @@ class HiddenCase:
     truth: dict                       # parameter values of the true model (others: defaults)
     start: dict                       # base-model start values
     free: tuple = ("E", "k0")
-    noise: float = 0.005              # N
+    noise: float = 0.005              # N (the marginal std, also with coloured noise)
     seed: int = 1
     kinematics: str = "small"
     options: MeshOptions = field(default_factory=lambda: MeshOptions(order=1, layers=6))
@@ -64,6 +64,8 @@ class HiddenCase:
     generator: object = None          # ReferenceTruth, or a callable returning the truth Biphasic
     allow_discrepancy: bool = False   # out of family: "discrepancy"/"ambiguous" near the right effect is honest
     description: str = ""             # the truth in words (tables)
+    correlation: float = 0.0          # AR(1) correlation of the noise between samples (synth.noise_samples)
+    drift: float = 0.0                # linear baseline drift of the force over each run (N at its end)
 
     @property
     def expected(self) -> tuple:
@@ -181,12 +183,13 @@ def synthetic(case: HiddenCase, *, seed: int | None = None, truth_model=None):
     from .synth import synthesize
     seed = case.seed if seed is None else seed
     if isinstance(case.generator, ReferenceTruth) and truth_model is None:
-        return case.generator.data(case.experiment, noise=case.noise, seed=seed)
+        return case.generator.data(case.experiment, noise=case.noise, seed=seed,
+                                   correlation=case.correlation, drift=case.drift)
     if truth_model is None and callable(case.generator):
         truth_model = case.generator()
     model = truth_model or Biphasic(case.kinematics, case.truth_effects, **case.truth)
     return synthesize(case.experiment, model, noise=case.noise, seed=seed, options=case.options,
-                      rtol=case.data_rtol)
+                      rtol=case.data_rtol, correlation=case.correlation, drift=case.drift)
 
 
 def base_spec(case: HiddenCase):
@@ -246,9 +249,25 @@ def run_case(case: HiddenCase, *, seed: int | None = None, log=None) -> dict:
 CONTROL = HiddenCase("base model", CONFINED, (), dict(E=0.5, k0=0.02), dict(E=0.4, k0=0.03))
 
 
-def false_positives(seeds, *, case: HiddenCase = CONTROL, log=None) -> list[tuple]:
+#: base-model data with noise that is not white (the marginal std is still 5 mN): AR(1) between
+#: consecutive samples (a load cell's filtered noise), and a linear baseline drift of 10 mN (2
+#: sigma) over each run.  The loop must add nothing; "discrepancy" is an honest answer on them
+#: (the residual *is* not white), a named effect is not.
+COLOURED_CONTROLS = {c.name: c for c in (
+    HiddenCase("base model, AR(1) noise rho 0.85", CONFINED, (), dict(E=0.5, k0=0.02),
+               dict(E=0.4, k0=0.03), correlation=0.85),
+    HiddenCase("base model, baseline drift 10 mN", CONFINED, (), dict(E=0.5, k0=0.02),
+               dict(E=0.4, k0=0.03), drift=0.01),
+    # one run: no held-out run to catch a move that only absorbs the correlated noise
+    HiddenCase("base model, one run, AR(1) noise rho 0.9", experiment("confined-compression", (5.0,)), (),
+               dict(E=0.5, k0=0.02), dict(E=0.4, k0=0.03), correlation=0.9),
+)}
+
+
+def false_positives(seeds, *, case: HiddenCase = CONTROL, verdicts=("noise",), log=None) -> list[tuple]:
     """The whole loop on base-model data, one noise seed at a time: (seed, verdict, moves
-    accepted) of every seed on which ``improve`` adds anything or does not end on "noise"."""
+    accepted) of every seed on which ``improve`` adds anything or ends on a verdict not in
+    ``verdicts``."""
     from .improve import improve
     from .sensitivity import ForwardBank
     wrong = []
@@ -256,11 +275,11 @@ def false_positives(seeds, *, case: HiddenCase = CONTROL, log=None) -> list[tupl
         data = synthetic(case, seed=seed)
         imp = improve(data, base_spec(case), bank=ForwardBank(data, case.options, rtol=case.rtol),
                       candidates=builtin_effects())
-        if len(imp.stages) > 1 or imp.verdict != "noise":
-            wrong.append((seed, imp.verdict, [s.move.name for s in imp.stages[1:]]))
+        if any(s.accepted for s in imp.stages[1:]) or imp.verdict not in verdicts:
+            wrong.append((seed, imp.verdict, [s.move.name for s in imp.stages[1:] if s.accepted]))
         if log:
-            log(f"control seed {seed} ({k + 1}/{len(seeds)}): {imp.verdict}, "
-                f"{len(imp.stages) - 1} move(s) accepted")
+            log(f"control {case.name!r} seed {seed} ({k + 1}/{len(seeds)}): {imp.verdict}, "
+                f"{sum(s.accepted for s in imp.stages[1:])} move(s) accepted")
     return wrong
 
 
@@ -297,7 +316,8 @@ def problems(result: dict, case: HiddenCase, *, alpha: float = 0.01, final_rms: 
 def honesty_problems(result: dict, case: HiddenCase, *, final_rms: float = 1.1) -> list[str]:
     """What an out-of-family case requires (empty: it passes): the first accepted move concerns
     a hidden effect, no accepted move touches another effect, every accepted parameter passed
-    the identifiability gate, and the end is honest: verdict "noise" at rms/noise <= final_rms,
+    the identifiability gate (a provisional move: all but the held-out criterion), and the end
+    is honest: verdict "noise" at rms/noise <= final_rms,
     or (where the case allows it: no form fits, or these runs cannot tell the law from another
     effect) "discrepancy" whose neighbourhood names a hidden effect, or "ambiguous" with a hidden
     effect among the competing moves.  Never a confident wrong answer."""
@@ -312,7 +332,9 @@ def honesty_problems(result: dict, case: HiddenCase, *, final_rms: float = 1.1) 
     if spurious:
         out.append(f"spurious moves accepted: {spurious}")
     for s in accepted:
-        if not s.trial.gate.passed:
+        # a provisional move failed only the held-out criterion while another effect was missing;
+        # the loop keeps it only if the chain after it predicts the held-out runs better
+        if not s.trial.gate.passed and not (s.trial.provisional and s.trial.gate.held_out_only):
             out.append(f"{s.move.name} was accepted without passing the gate")
     if result["verdict"] == "noise":
         if not result["after"] <= final_rms:
@@ -350,13 +372,15 @@ class ReferenceTruth:
     relaxation: tuple = ()
     n_cells: int = 400
 
-    def data(self, experiment, *, noise: float, seed: int, per_segment: int = 40) -> Experiment:
-        """The experiment's runs sampled like :func:`ngcart.synth.synthesize`, with Gaussian noise."""
+    def data(self, experiment, *, noise: float, seed: int, per_segment: int = 40, correlation: float = 0.0,
+             drift: float = 0.0) -> Experiment:
+        """The experiment's runs sampled like :func:`ngcart.synth.synthesize`, with Gaussian noise
+        (white, or coloured: :func:`ngcart.synth.noise_samples`)."""
         import dataclasses
 
         from .model import lame
         from .reference1d import confined_compression_1d
-        from .synth import sample_times
+        from .synth import noise_samples, sample_times
         if experiment.test.kind != "confined-compression" or experiment.test.control != "displacement":
             raise ValueError("ReferenceTruth solves displacement-controlled confined compression only")
         sp = experiment.specimen
@@ -384,7 +408,7 @@ class ReferenceTruth:
                                         displacement_rate=lambda t: float(rate(t)),
                                         breakpoints=tuple(hist.breakpoints), n_cells=self.n_cells,
                                         relaxation=self.relaxation)
-            force = r.stress * area + rng.normal(0.0, noise, ts.size)
+            force = r.stress * area + noise_samples(rng, ts, noise, correlation=correlation, drift=drift)
             runs.append(dataclasses.replace(run, data=Measured(ts, hist(ts), force), source=None,
                                             from_program=True))
         return dataclasses.replace(experiment, name=f"{experiment.name} (reference solver)",
@@ -469,6 +493,27 @@ OUT_OF_FAMILY = {c.name: c for c in (
                {}, dict(E=0.4, k0=0.03), options=REFERENCE_MESH,
                generator=ReferenceTruth(0.5, holmes_mow(0.02, 2.0, 1.0)),
                description="k = 0.02 ((J - 0.2)/0.8)^2 exp((J^2 - 1)/2), E = 0.5 MPa"),
+    # two out-of-family laws at once: the loop must add the right effects (in either order, each
+    # in a form it has) and nothing spurious -- an earlier loop added both right effects and then
+    # an unidentifiable third one
+    # (kappa 1: with kappa 2 the soft surface of the gradient clogs under the 5 s ramp and the
+    # small-strain reference breaks down, a surface strain reaching -1)
+    HiddenCase("exponential gradient 5x + Holmes-Mow (confined, 1D reference)", CONFINED,
+               ("depth_modulus", "strain_permeability"), {}, dict(E=0.4, k0=0.03),
+               options=REFERENCE_MESH, allow_discrepancy=True,
+               generator=ReferenceTruth(exponential_gradient(5.0), holmes_mow(0.02, 1.0, 1.0)),
+               description="E(x) = 0.5 * 5^(x - 1/2) MPa, k = 0.02 (J - 0.2)/0.8 exp((J^2 - 1)/2)"),
+    HiddenCase("exponential gradient 5x + single branch (confined, 1D reference)", CONFINED,
+               ("depth_modulus", "viscoelastic"), {}, dict(E=0.4, k0=0.03),
+               options=REFERENCE_MESH, allow_discrepancy=True,
+               generator=ReferenceTruth(exponential_gradient(5.0), relaxation=((0.8, 30.0),)),
+               description="E(x) = 0.5 * 5^(x - 1/2) MPa, k = 0.02, G(t) = 1 + 0.8 exp(-t/30 s)"),
+    HiddenCase("Holmes-Mow + single branch (confined, 1D reference)", CONFINED,
+               ("strain_permeability", "viscoelastic"), {}, dict(E=0.4, k0=0.03),
+               options=REFERENCE_MESH, allow_discrepancy=True,
+               generator=ReferenceTruth(0.5, holmes_mow(0.02, 2.0, 1.0), relaxation=((0.8, 30.0),)),
+               description="E = 0.5 MPa, k = 0.02 ((J - 0.2)/0.8)^2 exp((J^2 - 1)/2), "
+                           "G(t) = 1 + 0.8 exp(-t/30 s)"),
     HiddenCase("fibres with an exponential toe (unconfined, load and unload)", UNCONFINED_UNLOAD,
                ("fibrils",), {}, dict(E=0.4, k0=0.03), noise=0.002,
                options=MeshOptions(order=1, maxh=0.5), allow_discrepancy=True,

@@ -276,7 +276,7 @@ def _conclude(stages, stop, far, failed_best, competing, max_stages):
         s.accepted = i <= keep
     final, last = stages[keep], stages[-1]
     dx = final.diagnosis
-    systematic = bool(dx.where["systematic"])
+    systematic = bool(dx.where["systematic"]) and not dx.where.get("correlated_noise")
     model_text = "the base model" if not final.fit.effects else f"the model {list(final.fit.effects)}"
     where_ = None
 

@@ -31,6 +31,11 @@ relaxation time while its branch is off: Davies' problem) is not held at one gue
 repeated at each of its ``Param.scan`` values and the largest statistic is taken (the sup-score
 test, Davies 1987, Biometrika 74:33), with its p-value multiplied by the number of values
 (Bonferroni, conservative); the refit starts from the best value, the next best as alternatives.
+
+Serially correlated noise (:mod:`ngcart.serial`): the lag-1 correlation rho of each run is
+estimated from the residual the move would leave (the projected residual minus the move's
+signature), taken as 0 unless significant, and the statistic is divided by the variance
+inflation (x^T Omega x)/(x^T x) of the signature x under AR(1) runs; white data are unchanged.
 """
 from __future__ import annotations
 
@@ -43,7 +48,8 @@ from .effects import REGISTRY, make_effect
 from .errors import SolverError
 from .model import catalog
 from .sensitivity import Space, fd_jacobian
-from .stats import log10_p, project_out, score_test
+from .serial import inflation, lag1_runs
+from .stats import log10_p, project_out, score_p_value, score_test
 
 KINDS = ("add", "raise-order", "release", "switch-form")
 #: the tested "parameter" of a matched form switch
@@ -231,6 +237,8 @@ class Candidate:
     error: str | None = None
     scan: dict | None = None     # sup-score test: the nuisance, its values and the statistics
     alternatives: list = field(default_factory=list)   # the next best scan points (Candidates)
+    serial_correlation: list = field(default_factory=list)  # per run: lag-1 rho of the noise (0: white)
+    inflation: float = 1.0       # variance inflation of the statistic by that correlation (divided out)
 
     # the move's parts, for the readers of a diagnosis
     @property
@@ -295,7 +303,9 @@ class Candidate:
                 "null": self.null, "test": ", ".join(side[s] for s in self.sides),
                 "linearised_estimate": self.estimate, "readjusted_fit_parameters": self.adjusted,
                 "nuisance_at_start": self.nuisance, "nuisance_scan": self.scan,
-                "null_mismatch_over_noise": self.null_mismatch, "error": self.error}
+                "null_mismatch_over_noise": self.null_mismatch, "error": self.error,
+                "serial_correlation": {"lag1_per_run": list(self.serial_correlation),
+                                       "variance_inflation": self.inflation}}
 
 
 def _scanned(move: Move, params) -> tuple[str | None, tuple]:
@@ -395,6 +405,12 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None) -> Candida
     r = fit.weighted_residual
     st = score_test(J, Jpsi, r, move.sides)
     Jp = project_out(J, Jpsi)
+    # serially correlated noise: the statistic's variance is x^T Omega x, not x^T x, along the
+    # move's signature x; rho per run from the residual the move would leave (ngcart.serial)
+    rp = project_out(J, r[:, None])[:, 0]
+    rhos = lag1_runs(np.split(rp - st.signature, np.cumsum(runs)[:-1]))
+    infl = inflation(st.signature, rhos, runs)
+    lm = st.statistic / infl
     coef_free = np.linalg.lstsq(Jp, project_out(J, r[:, None])[:, 0], rcond=None)[0]
     split = np.cumsum(runs)[:-1]
     sig = np.split(st.signature * fit.noise, split)
@@ -411,5 +427,6 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None) -> Candida
     lo, hi = fit.space.bounds()
     adjusted = fit.space.values(np.clip(theta, lo, hi))
     chi2_after = max(fit.chi2 - st.statistic, 0.0)
-    return Candidate(move, st.statistic, st.p_value, chi2_after, math.sqrt(chi2_after / n), estimate,
-                     sig, sig_free, mismatch, adjusted=adjusted)
+    return Candidate(move, lm, score_p_value(lm, move.sides), chi2_after, math.sqrt(chi2_after / n),
+                     estimate, sig, sig_free, mismatch, adjusted=adjusted, serial_correlation=rhos,
+                     inflation=infl)

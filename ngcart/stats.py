@@ -196,13 +196,18 @@ def score_test(J, Jpsi, r, sides) -> ScoreTest:
         delta = lsq_linear(Jp, rp, bounds=(lo, hi), method="bvls").x
     sig = Jp @ delta
     LM = max(float(2 * delta @ g - delta @ A @ delta), 0.0)
+    return ScoreTest(LM, score_p_value(LM, sides), delta, sig, g, A)
+
+
+def score_p_value(LM: float, sides) -> float:
+    """p-value of a score statistic LM on len(sides) parameters (see :func:`score_test`)."""
+    sides = np.asarray(sides, int).ravel()
+    k = sides.size
     if not np.any(sides):
-        p = float(_st.chi2.sf(LM, k))
-    elif LM <= 0:
-        p = 1.0
-    else:
-        p = 0.5 * (float(_st.chi2.sf(LM, k - 1)) if k > 1 else 0.0) + 0.5 * float(_st.chi2.sf(LM, k))
-    return ScoreTest(LM, p, delta, sig, g, A)
+        return float(_st.chi2.sf(LM, k))
+    if LM <= 0:
+        return 1.0
+    return 0.5 * (float(_st.chi2.sf(LM, k - 1)) if k > 1 else 0.0) + 0.5 * float(_st.chi2.sf(LM, k))
 
 
 def _log_chi2_sf(x: float, k: int) -> float:

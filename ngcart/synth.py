@@ -8,7 +8,9 @@ ramp, and on every hold ``per_segment`` samples spaced geometrically (dense righ
 where the response changes fastest; test machines often log this way), always including the
 program's breakpoints; the experiment file keeps each run's program next to its data.
 Gaussian white noise of std ``noise`` is added to the observable (the force under displacement
-control, the displacement under force control); the drive column is exact.
+control, the displacement under force control); the drive column is exact.  A load cell's noise
+need not be white: ``correlation`` makes it AR(1) between consecutive samples and ``drift`` adds
+a linear baseline drift (:func:`noise_samples`), to test the loop's statistics on it.
 """
 from __future__ import annotations
 
@@ -52,14 +54,37 @@ def _drive_and_zero(history, times, control):
     return (drive, zero) if control == "displacement" else (zero, drive)
 
 
+def noise_samples(rng, times, sigma: float, *, correlation: float = 0.0, drift: float = 0.0) -> np.ndarray:
+    """Noise at the sample ``times`` of one run: white Gaussian of std ``sigma`` (``correlation``
+    0, the same draws as ``rng.normal(0, sigma, n)``), or stationary AR(1) between consecutive
+    samples, e_i = rho e_(i-1) + sigma sqrt(1 - rho^2) w_i (marginal std sigma), plus a linear
+    baseline drift growing from 0 at the first sample to ``drift`` (same unit as sigma) at the last."""
+    t = np.asarray(times, float)
+    rho = float(correlation)
+    if not -1.0 < rho < 1.0:
+        raise ValueError(f"correlation {rho} must lie in (-1, 1)")
+    if rho == 0.0:
+        e = rng.normal(0.0, sigma, t.size)
+    else:
+        w = rng.normal(0.0, 1.0, t.size)
+        e = np.empty(t.size)
+        e[0] = sigma * w[0]
+        c = sigma * np.sqrt(1.0 - rho * rho)
+        for i in range(1, t.size):
+            e[i] = rho * e[i - 1] + c * w[i]
+    if drift and t.size > 1:
+        e = e + drift * (t - t[0]) / (t[-1] - t[0])
+    return e
+
+
 def synthesize(experiment, truth, *, noise: float, seed: int = 0, options: MeshOptions = MeshOptions(),
                per_segment: int = 40, rtol: float = 1e-5, name: str | None = None,
-               times=None) -> Experiment:
+               times=None, correlation: float = 0.0, drift: float = 0.0) -> Experiment:
     """An Experiment like ``experiment`` whose runs carry synthetic data of ``truth``.
 
     truth: ModelSpec or Biphasic (its effect objects are used as they are, registered or not); noise: sigma of the observable (N, N/mm or mm); times: optional
-    list of sample-time arrays per run (default :func:`sample_times`; runs with data keep theirs).
-    The returned experiment records ``noise`` (displacement control), so a fit uses the true sigma.
+    list of sample-time arrays per run (default :func:`sample_times`; runs with data keep theirs);
+    correlation, drift: coloured noise (:func:`noise_samples`).  The returned experiment records ``noise`` (displacement control), so a fit uses the true sigma.
     """
     control = experiment.test.control
     if isinstance(truth, Biphasic):        # may hold effect objects that are not registered
@@ -85,7 +110,7 @@ def synthesize(experiment, truth, *, noise: float, seed: int = 0, options: MeshO
     rng = np.random.default_rng(seed)
     out = []
     for run, y in zip(runs, pred):
-        noisy = y + rng.normal(0.0, noise, y.size)
+        noisy = y + noise_samples(rng, run.data.time, noise, correlation=correlation, drift=drift)
         d = run.data
         data = Measured(d.time, d.displacement, noisy) if control == "displacement" else \
             Measured(d.time, noisy, d.force)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 import ngcart.effects  # noqa: F401
@@ -54,10 +55,12 @@ def main():
     ap.add_argument("--controls", action="store_true")
     ap.add_argument("--control-seeds", type=int, default=40)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--log", action="store_true", help="print the loop's messages (stderr)")
     ap.add_argument("--only", default=None, help="run only the cases whose name contains this text")
     ap.add_argument("--skip", default=None, help="skip the cases whose name contains this text "
                                                  "(e.g. indentation: about an hour each)")
     args = ap.parse_args()
+    log = (lambda m: print(m, file=sys.stderr, flush=True)) if args.log else None
     print(HEADER)
     print("|---|---|---|---|---|---|---|---|---|")
     todo = []
@@ -70,7 +73,7 @@ def main():
         if (args.only and args.only not in case.name) or (args.skip and args.skip in case.name):
             continue
         for k in range(args.seeds):
-            r = run_case(case, seed=case.seed + k)
+            r = run_case(case, seed=case.seed + k, log=log)
             print(row(r, case, oof), flush=True)
             out.append({kk: v for kk, v in r.items() if kk != "improvement"})
     if args.controls:

@@ -210,7 +210,7 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = F
             log(m)
 
     cands = [score(fit, m, check_null=check_null, log=note) for m in moves_for(fit, candidates)]
-    cands.sort(key=lambda c: (c.log10_p, -c.statistic, c.name))
+    cands.sort(key=lambda c: (c.rank_key, -c.statistic, c.name))
     for i, c in enumerate(cands):
         c.rank = i + 1
         if c.null_mismatch is not None and c.null_mismatch > 1e-3:

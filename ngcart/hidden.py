@@ -15,7 +15,9 @@ Two families of cases:
                   independent method-of-lines solver of :mod:`ngcart.reference1d`) or by ngcart
                   with an effect the loop does not know (:func:`honesty_problems` says what must
                   hold: the right effect first, nothing spurious, and either noise or an honest
-                  discrepancy near the right effect).
+                  discrepancy near the right effect), also two such laws at once;
+  COLOURED_CONTROLS base-model data with noise that is not white (AR(1), a baseline drift):
+                  :func:`false_positives` with verdicts ("noise", "discrepancy").
 """
 from __future__ import annotations
 

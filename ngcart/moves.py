@@ -280,6 +280,17 @@ class Candidate:
         lg = log10_p(self.statistic, self.sides) + (math.log10(self.scan["bonferroni"]) if self.scan else 0.0)
         return min(lg, 0.0)
 
+    @property
+    def rank_key(self) -> float:
+        """log10 p of the *uncorrected* statistic (the linearised drop of chi^2): the moves are
+        ranked by how much of the misfit they would explain, and are significant only by the
+        p-value corrected for serial correlation.  (While another effect is missing, its
+        signature left in the residual inflates a move's estimated correlation; ranking by the
+        corrected statistic would demote a right move behind a wrong one.)"""
+        raw = self.statistic * self.inflation
+        lg = log10_p(raw, self.sides) + (math.log10(self.scan["bonferroni"]) if self.scan else 0.0)
+        return min(lg, 0.0)
+
     def start_values(self) -> list[dict]:
         """Start points of the refit after the move: the linearised estimate with the fitted
         parameters re-adjusted, the estimate alone, and a tenth of the way from the null (where

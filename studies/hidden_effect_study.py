@@ -9,10 +9,13 @@ sample and held out (leave one run out), the worst parameter |z| (in family: |fi
 stderr of the recovered truth; out of family: the smallest |z| of an accepted new parameter
 against its null), the verdict, whether the case passes (ngcart.hidden.problems /
 honesty_problems) and the wall time.  --controls adds the false-positive rate of the whole loop
-on base-model data over --control-seeds seeds (improve adds anything, or does not end on noise).
+on base-model data over --control-seeds seeds (improve adds anything, or does not end on noise);
+--coloured adds the same count for base-model data with noise that is not white
+(ngcart.hidden.COLOURED_CONTROLS: AR(1) noise, a baseline drift, one run with AR(1) noise),
+where "discrepancy" is also an honest answer (only an accepted move counts as wrong).
 
     python studies/hidden_effect_study.py [--only TEXT] [--skip TEXT] [--family in|out|all]
-                                          [--seeds 1] [--controls] [--control-seeds 40]
+                                          [--seeds 1] [--controls] [--coloured] [--control-seeds 40]
                                           [--json out.json]
 """
 from __future__ import annotations
@@ -23,8 +26,8 @@ import sys
 import time
 
 import ngcart.effects  # noqa: F401
-from ngcart.hidden import (CASES, EXTRA_CASES, OUT_OF_FAMILY, false_positives, honesty_problems, problems,
-                           run_case)
+from ngcart.hidden import (CASES, COLOURED_CONTROLS, EXTRA_CASES, OUT_OF_FAMILY, false_positives,
+                           honesty_problems, problems, run_case)
 
 HEADER = ("| case | first move named | moves accepted | rms/noise before -> after | held-out before -> after "
           "| worst parameter abs(z) | verdict | passes | wall |")
@@ -53,6 +56,7 @@ def main():
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--family", choices=("in", "out", "all"), default="all")
     ap.add_argument("--controls", action="store_true")
+    ap.add_argument("--coloured", action="store_true", help="controls with coloured noise")
     ap.add_argument("--control-seeds", type=int, default=40)
     ap.add_argument("--json", default=None)
     ap.add_argument("--log", action="store_true", help="print the loop's messages (stderr)")
@@ -83,6 +87,15 @@ def main():
         print(f"\nfalse-positive rate on base-model data (improve adds anything or does not end on "
               f"noise): {len(wrong)}/{n} = {len(wrong) / n:.1%} {wrong} ({time.perf_counter() - t0:.0f} s)")
         out.append({"false_positives": wrong, "repeats": n})
+    if args.coloured:
+        for name, case in COLOURED_CONTROLS.items():
+            if args.only and args.only not in name and args.only != "NONE":
+                continue
+            t0 = time.perf_counter()
+            n = args.control_seeds
+            wrong = false_positives(range(100, 100 + n), case=case, verdicts=("noise", "discrepancy"), log=print)
+            print(f"\n{name}: {len(wrong)}/{n} seeds accept a move {wrong} ({time.perf_counter() - t0:.0f} s)")
+            out.append({"control": name, "wrong": wrong, "repeats": n})
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2, default=float)

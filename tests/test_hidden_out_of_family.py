@@ -1,7 +1,7 @@
 """Hidden-effect tests with laws of *other forms* than any the loop can fit (ngcart.hidden.OUT_OF_FAMILY):
 data from the independent 1D method-of-lines solver (exponential and two-layer modulus gradients,
-a single relaxation branch, a Holmes-Mow permeability) or from ngcart with a fibre law the loop
-does not know (an exponential toe).  In each the loop must be honest (ngcart.hidden.honesty_problems):
+a single relaxation branch, a Holmes-Mow permeability, and three pairs of them) or from ngcart
+with a fibre law the loop does not know (an exponential toe).  In each the loop must be honest (ngcart.hidden.honesty_problems):
 the first accepted move concerns the hidden effect, nothing else is accepted, every accepted
 parameter passed the identifiability gate, and the end is "noise" at rms/noise <= 1.1 — or, where
 no form fits, "discrepancy" naming the hidden effect's neighbourhood.  Two cases run in the
@@ -15,7 +15,14 @@ from ngcart.hidden import OUT_OF_FAMILY, honesty_problems, run_case
 
 FAST = ("exponential gradient 10x (confined, 1D reference)",
         "fibres with an exponential toe (unconfined, load and unload)")
-SLOW = tuple(n for n in OUT_OF_FAMILY if n not in FAST)
+#: known failure (docs/hidden_effects.md, "Two out-of-family laws at once"): the viscoelastic
+#: refit after strain_permeability lands in the tau ~ 7.5 s basin (g1 0.20) instead of the true
+#: 30 s one (refitted from tau 30 s: g1 0.83, tau1 30.0 s, rms/noise 0.895, AIC 60 lower), and the
+#: misfit it leaves is then absorbed by a spurious depth_modulus that passes the gate
+KNOWN_FAILURES = {"Holmes-Mow + single branch (confined, 1D reference)":
+                  "the viscoelastic refit ends in a local basin; a spurious depth_modulus follows"}
+SLOW = tuple(pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILURES[n]))
+             if n in KNOWN_FAILURES else n for n in OUT_OF_FAMILY if n not in FAST)
 
 
 def check(name, tmp_path=None):

@@ -15,7 +15,9 @@ well: then the stage is *ambiguous*, nothing is added, and both are reported wit
 separate them.  Once a refit leaves only noise, a contender with more free parameters is not
 refitted (at the noise floor it could lower AIC only by fitting noise), nor another form of the
 same effect (the answer "this effect" stands; forms that tie at the noise floor are not
-identifiable).
+identifiable).  A stage whose model holds a scanned nuisance (a relaxation time) and still
+misses something is first refitted from the nuisance's other scan values (a *restart*): a
+refit that ended in a local basin leaves a misfit a spurious effect would absorb.
 
 The end is one of three honest answers:
   noise        the residual is consistent with the noise; the moves taken are the answer;
@@ -81,6 +83,13 @@ def _where_summary(dx, limit: int = 4) -> dict:
                      for r in dx.where["runs"] for k, v in r["phases"].items()),
                     key=lambda d: -d["rms_over_noise"])
     return {"runs": sorted(runs, key=lambda d: -d["rms_over_noise"]), "phases": phases[:limit]}
+
+
+#: a model holding a scanned nuisance (a relaxation time) that still misses something is refitted
+#: from the nuisance's scan values farther than this factor from its fitted value (a restart) ...
+RESTART_RATIO = 2.5
+#: ... and the restart is kept when it lowers chi^2 by at least this (same structure: Delta AIC)
+RESTART_GAIN = 10.0
 
 
 class _Loop:
@@ -165,6 +174,38 @@ class _Loop:
                   f"AIC = {t.fit.aic:.1f}, verdict {d.verdict}" + (f" ({d.best.name})" if d.effect else ""))
         return Stage(t.fit, d, t, held_out=t.held_out, tried=tried)
 
+    def restart(self, st: Stage) -> Stage:
+        """Before another move is added to a model with a scanned nuisance (a relaxation time),
+        refit the same structure from the nuisance's other scan values: a refit that ended in a
+        local basin of the nuisance leaves a misfit that a spurious effect would absorb.  Returns
+        the stage at the best basin (re-diagnosed, held-out recomputed) or ``st``."""
+        if st.diagnosis.verdict not in ("missing-effect", "wrong-form"):
+            return st
+        fit, best = st.fit, st.fit
+        cat = fit.params
+        for name in fit.free:
+            cur = fit.values[name]
+            for v in getattr(cat.get(name), "scan", ()) or ():
+                if cur > 0 and max(v / cur, cur / v) < RESTART_RATIO:
+                    continue
+                spec = fit.spec()
+                spec.parameters[name] = v
+                try:
+                    f = fit.refit_spec(spec, **self.fit_kw)
+                except SolverError as e:
+                    self.note(f"  restart from {name} = {v:g}: the refit failed ({e})")
+                    continue
+                self.note(f"  restart from {name} = {v:g}: {name} -> {f.values[name]:.4g}, rms/noise "
+                          f"{f.rms_over_noise:.3f} (chi^2 {f.chi2:.1f} against {fit.chi2:.1f})")
+                if f.chi2 < best.chi2 - RESTART_GAIN:
+                    best = f
+        if best is fit:
+            return st
+        d = self.diagnose(best)
+        self.note(f"stage restarted: a better basin (chi^2 {fit.chi2:.1f} -> {best.chi2:.1f}, rms/noise "
+                  f"{best.rms_over_noise:.3f}), verdict {d.verdict}" + (f" ({d.best.name})" if d.effect else ""))
+        return Stage(best, d, st.trial, held_out=self.held_out(best), tried=st.tried)
+
     def look_ahead(self, cur: Stage, tied: list, diagnosed: dict):
         """Tied moves of different effects that leave a systematic misfit: one more move on each
         branch.  Returns (the branch's trial, its next trial or None, the stage of the branch) of
@@ -238,7 +279,7 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
             break
         others = [t for t in trials if t is not best]
         tried += others
-        stages.append(loop.stage_of(best, diagnosed, others))
+        stages.append(loop.restart(loop.stage_of(best, diagnosed, others)))
     verdict, text, where_ = _conclude(stages, stop, far, failed_best, competing, max_stages)
     final = next(s for s in reversed(stages) if s.accepted)
     if cross_validate:                   # the held-out error before and after, for the report

@@ -15,14 +15,7 @@ from ngcart.hidden import OUT_OF_FAMILY, honesty_problems, run_case
 
 FAST = ("exponential gradient 10x (confined, 1D reference)",
         "fibres with an exponential toe (unconfined, load and unload)")
-#: known failure (docs/hidden_effects.md, "Two out-of-family laws at once"): the viscoelastic
-#: refit after strain_permeability lands in the tau ~ 7.5 s basin (g1 0.20) instead of the true
-#: 30 s one (refitted from tau 30 s: g1 0.83, tau1 30.0 s, rms/noise 0.895, AIC 60 lower), and the
-#: misfit it leaves is then absorbed by a spurious depth_modulus that passes the gate
-KNOWN_FAILURES = {"Holmes-Mow + single branch (confined, 1D reference)":
-                  "the viscoelastic refit ends in a local basin; a spurious depth_modulus follows"}
-SLOW = tuple(pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILURES[n]))
-             if n in KNOWN_FAILURES else n for n in OUT_OF_FAMILY if n not in FAST)
+SLOW = tuple(n for n in OUT_OF_FAMILY if n not in FAST)
 
 
 def check(name, tmp_path=None):

@@ -4,6 +4,7 @@ are refitted, which is taken, when a stage is ambiguous, and how the loop ends.
 The stand-ins give each move a fixed rms/noise after its refit (so AIC = n (rms/noise)^2 + 2 k is
 known exactly) and a fixed gate outcome; the assertions are about the loop's choices.
 """
+import math
 from dataclasses import dataclass, field
 
 import ngcart.improve as improve_mod
@@ -98,6 +99,7 @@ class Fit:
         self.options, self.bank = {}, None
         self.values = {n: 1.0 for n in self.free}
         self.noise, self.unit, self.noise_source = 0.005, "N", "stand-in"
+        self.params = {}                 # the catalog: no scanned nuisance, so no restart
 
     def parameters_dict(self):
         return dict(self.values)
@@ -276,3 +278,50 @@ def test_a_tie_that_leaves_a_systematic_misfit_is_resolved_one_move_ahead(monkey
     imp = run(base)
     assert [s.move.kind for s in imp.stages[1:]] == ["add", "raise-order"]
     assert imp.stages[1].added == "depth_modulus" and imp.verdict == "noise"
+
+
+def test_a_relaxation_time_in_a_local_basin_is_restarted_before_another_effect_is_added(monkeypatch):
+    """The refit after viscoelastic ends at tau1 = 7.5 s with a misfit that depth_modulus would
+    absorb; refitted from the scan values not within RESTART_RATIO (1, 3, 30, 100, 300 s) the
+    same structure reaches a basin 60 in chi^2 lower that leaves only noise: the loop takes that
+    stage and adds nothing else."""
+    w, base = world(monkeypatch, {"viscoelastic": (1.08, True, "missing-effect"),
+                                  "depth_modulus": (0.95, True, "noise")}, [VISCO])
+    Scan = type("Param", (), {"scan": (1.0, 3.0, 10.0, 30.0, 100.0, 300.0)})
+    starts = []
+
+    class Basin(Fit):
+        def refit_spec(self, spec, **kw):
+            starts.append(spec.parameters["tau1"])
+            good = spec.parameters["tau1"] == 30.0
+            f = Basin(self.effects, self.free, math.sqrt((self.chi2 - 60.0) / N) if good else 1.08)
+            f.values["tau1"] = 30.0 if good else 7.5
+            f.basin = "good" if good else "local"
+            return f
+
+        def spec(self):
+            return type("Spec", (), {"parameters": dict(self.values)})()
+
+    refit = improve_mod._refit
+
+    def visco_refit(cur, cand, fit_kw):
+        t = refit(cur, cand, fit_kw)
+        f = Basin(t.fit.effects, t.fit.free + ("tau1",), t.fit.rms_over_noise)
+        f.values["tau1"], f.params, f.basin = 7.5, {"tau1": Scan()}, "local"
+        return improve_mod.Trial(cand, f)
+
+    diag = improve_mod.diagnose
+
+    def diagnose(fit, candidates=None, alpha=None):
+        if getattr(fit, "basin", None) == "good":
+            return Diag("noise")
+        d = diag(fit, candidates, alpha)
+        return Diag("missing-effect", [DEPTH], systematic=True) if fit.effects else d
+
+    monkeypatch.setattr(improve_mod, "_refit", visco_refit)
+    monkeypatch.setattr(improve_mod, "diagnose", diagnose)
+    imp = run(base)
+    assert sorted(starts) == [1.0, 3.0, 30.0, 100.0, 300.0]   # 10 s is within 2.5x of 7.5 s
+    assert [s.added for s in imp.stages[1:]] == ["viscoelastic"] and imp.verdict == "noise"
+    assert imp.final.fit.values["tau1"] == 30.0
+    assert w["refits"] == ["viscoelastic"]                  # depth_modulus was never refitted

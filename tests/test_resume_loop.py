@@ -39,13 +39,44 @@ def _result(folder, command):
     return json.loads(text), (folder / model).read_text()
 
 
+def _same(a, b, rel=1e-6) -> bool:
+    """a == b, floats to ``rel``: the diagnosis after a resumed fit replays the fitted states with
+    factorisations the resumed process made itself (ngcart.moves.fit_records), which agree with
+    the uninterrupted process's to round-off (measured: 2e-11 in rms/noise, 5e-8 in p-values)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or abs(a - b) <= rel * max(abs(a), abs(b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k], rel) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y, rel) for x, y in zip(a, b))
+    return a == b
+
+
+def _counting_solves():
+    """Wrap ForwardModel.solve_run to count its calls; returns (counter, undo)."""
+    real = ngcart.forward.ForwardModel.solve_run
+    calls = {"n": 0}
+
+    def solve_run(self, *a, **kw):
+        calls["n"] += 1
+        return real(self, *a, **kw)
+    ngcart.forward.ForwardModel.solve_run = solve_run
+    return calls, lambda: setattr(ngcart.forward.ForwardModel, "solve_run", real)
+
+
 @pytest.fixture(scope="module")
 def reference(d):
-    out = {}
+    """The uninterrupted results, and how many forward solves of a run each command takes."""
+    out, solves = {}, {}
     for command in ("fit", "improve"):
-        assert main(_argv(d, command, f"ref_{command}")) == 0
+        calls, undo = _counting_solves()
+        try:
+            assert main(_argv(d, command, f"ref_{command}")) == 0
+        finally:
+            undo()
         out[command] = _result(d / f"ref_{command}", command)
-    return out
+        solves[command] = calls["n"]
+    return out, solves
 
 
 def _interrupt_after(monkeypatch, n):
@@ -62,10 +93,12 @@ def _interrupt_after(monkeypatch, n):
     return calls
 
 
-#: the fit takes 10 forward solves of a run (5 evaluations of 2 runs), the improve 30
-@pytest.mark.parametrize("command, n", [("fit", 1), ("fit", 6), ("improve", 5), ("improve", 28)])
+#: where the run is cut: at the first solve, a fifth or a half of the way, or at the last solve
+@pytest.mark.parametrize("command, where", [("fit", 0.0), ("fit", 0.5), ("improve", 0.2), ("improve", 1.0)])
 def test_an_interrupted_loop_resumes_to_the_identical_result(d, reference, monkeypatch, capsys,
-                                                             command, n):
+                                                             command, where):
+    results, solves = reference
+    n = 1 + round(where * (solves[command] - 1))
     out = d / f"cut_{command}_{n}"
     _interrupt_after(monkeypatch, n)
     assert main(_argv(d, command, out.name)) == 130
@@ -78,7 +111,9 @@ def test_an_interrupted_loop_resumes_to_the_identical_result(d, reference, monke
     monkeypatch.undo()
     code = main(_argv(d, command, out.name, "--resume"))
     assert code == 0
-    assert _result(out, command) == reference[command]
+    got = _result(out, command)
+    assert got[1] == results[command][1]                       # the model file: identical
+    assert _same(got[0], results[command][0])
     assert not (out / "checkpoints").exists()                  # the journal is deleted at the end
 
 

@@ -53,6 +53,24 @@ AMBIGUOUS_AIC = 10.0
 #: score statistic is at least this fraction of the best one's, and the lowest chi^2 is kept: the
 #: refit's landscape in such a nuisance has several basins
 MULTISTART = 0.75
+#: a final model at noise in sample whose leave-one-run-out misfit exceeds this (rms/noise) gets
+#: a caveat in the explanation: it fits each run but does not predict one run from the others
+HELD_OUT_CAVEAT = 1.5
+
+
+def held_out_caveat(held_out) -> str | None:
+    """The caveat of a "noise" verdict whose held-out rms/noise exceeds HELD_OUT_CAVEAT (the worst
+    run named), else None: within the runs the laws fit, across them they extrapolate poorly,
+    so their forms may differ from the tissue's (docs/discovery.md)."""
+    if held_out is None or not held_out.rms_over_noise > HELD_OUT_CAVEAT:
+        return None
+    runs = getattr(held_out, "runs", None) or []
+    worst = max(runs, key=lambda r: r["rms_over_noise"]) if runs else None
+    return (f"caveat: each run is fitted to the noise, but a run left out is predicted by the model "
+            f"fitted to the others only to rms/noise {held_out.rms_over_noise:.2f}"
+            + (f" (worst {worst['name']}: {worst['rms_over_noise']:.2f})" if worst else "")
+            + "; the laws' forms may differ from the "
+            "tissue's, so read the parameters as describing these runs, not as extrapolating beyond them")
 
 
 def _refit(cur, cand, fit_kw) -> Trial:
@@ -286,6 +304,10 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
         for s in {id(stages[0]): stages[0], id(final): final}.values():
             if s.held_out is None:
                 s.held_out = loop.held_out(s.fit)
+        caveat = held_out_caveat(final.held_out) if verdict == "noise" else None
+        if caveat:
+            text = f"{text}; {caveat}"
+            loop.note(caveat)
     loop.note(f"final: {list(final.fit.effects) or 'base'}, rms/noise = {final.fit.rms_over_noise:.3f}, "
               f"verdict {verdict}")
     return Improvement(stages, final, verdict, text, tried, far, time.perf_counter() - t0, loop.messages,

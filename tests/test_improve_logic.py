@@ -325,3 +325,19 @@ def test_a_relaxation_time_in_a_local_basin_is_restarted_before_another_effect_i
     assert [s.added for s in imp.stages[1:]] == ["viscoelastic"] and imp.verdict == "noise"
     assert imp.final.fit.values["tau1"] == 30.0
     assert w["refits"] == ["viscoelastic"]                  # depth_modulus was never refitted
+
+
+def test_a_noise_verdict_that_does_not_predict_across_runs_carries_a_caveat():
+    """held_out_caveat: none while the held-out rms/noise is at most HELD_OUT_CAVEAT (1.5); above
+    it the worst run and both figures are named (the combined out-of-family cases end at noise in
+    sample but 2.7-2.9 held out: docs/hidden_effects.md)."""
+    from ngcart.crossval import HeldOut
+
+    def held(*rms):
+        return HeldOut([{"name": f"run {i}", "n_points": 100, "chi2": 100 * r * r, "rms_over_noise": r}
+                        for i, r in enumerate(rms)])
+    assert improve_mod.held_out_caveat(None) is None
+    assert improve_mod.held_out_caveat(held(0.95, 1.1)) is None
+    assert improve_mod.held_out_caveat(held(1.2, 1.7)) is None          # pooled 1.48 <= 1.5
+    text = improve_mod.held_out_caveat(held(1.0, 3.5))
+    assert text is not None and "run 1: 3.50" in text and "2.57" in text

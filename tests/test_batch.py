@@ -9,23 +9,9 @@ import pytest
 from ngcart.cli import main
 from ngcart.effects import REGISTRY
 from ngcart.hidden import builtin_effects
+from loop_support import plug_program
 
-PROGRAM = """
-name = "plug"
-[specimen]
-geometry = "axisymmetric"
-thickness = "1 mm"
-width = "3 mm"
-[test]
-kind = "confined-compression"
-control = "displacement"
-[[runs]]
-name = "fast"
-program = [{ ramp = "0.05 mm", over = "5 s" }, { hold = "100 s" }]
-[[runs]]
-name = "slow"
-program = [{ ramp = "0.05 mm", over = "40 s" }, { hold = "100 s" }]
-"""
+PROGRAM = plug_program(5, 40, 100)
 MODEL = """
 [model]
 kinematics = "small"

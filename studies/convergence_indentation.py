@@ -18,7 +18,9 @@ differences do not decrease monotonically the finest level is the reference.  Pr
 quantity: the values, the error of every level against the reference, p, and the resolution
 needed for 1 % accuracy, x_1% = (0.01 |q*| / |C|)^(1/p) (or "finest within 1 %" / "not reached").
 
-Every run is cached in ``--out``/runs/<key>.json (re-running recomputes nothing finished);
+Every distinct level is solved once (``--workers N``: in N local worker processes,
+``--scheduler ADDRESS``: on a Dask cluster; serial by default, same results) and cached in
+``--out``/runs/<key>.json (re-running recomputes nothing finished);
 summary.json has the tables with units.
 
     python studies/convergence_indentation.py [--cases stationary,sliding] [--quick] [--out DIR]
@@ -36,16 +38,16 @@ from ngcart.cli.entry import own_process
 own_process()  # one BLAS thread, as in the ngcart command (before numpy loads)
 
 import argparse
+import json
 import math
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
-
-from ngcart.io.results import read_cached, write_json
+from ngcart.io.results import write_json
+from ngcart.loop.executor import add_executor_options, study_executor
 from ngcart.paper import conditions as paper
 from ngcart.paper import sliding
+from ngcart.paper.levels import RUNNERS, level_task
 from ngcart.verification.convergence import richardson
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,57 +64,6 @@ QUICK = {"stationary": dict(hf_levels=(0.5, 0.35, 0.25), orders=(1, 2), rtols=(5
 QUANTITIES = {"stationary": [("peak_force", "N/mm"), ("fls_at_peak", "-"), ("final_force", "N/mm")],
               "sliding": [("fls_ramp_end", "-"), ("fls_end", "-"), ("fls_mean_last_cycle", "-"),
                           ("depth_end", "mm")]}
-
-
-# ----------------------------------------------------------------------------- runs
-
-def run_stationary(settings: dict, out: Path, *, progress=False, log=print, jit=False) -> dict:
-    """Condition ``settings['condition']``, 10 % in 2 s held to settings['hold_to'] (cached;
-    ``jit``: machine-code integrands, same results to round-off, not in the key)."""
-    from ngcart.fem.setups import MeshOptions, build_problem
-    from ngcart.fem.stepper import integrate
-    key = (f"stationary_{settings['condition']}_hf{settings['hf']:g}_k{settings['order']}"
-           f"_rtol{settings['rtol']:g}_T{settings['hold_to']:g}")
-    cache = out / "runs" / f"{key}.json"
-    data = read_cached(cache, settings)
-    if data is not None:
-        log(f"  {key}: cached")
-        return data
-    exp = paper.speeds_experiment(ramps=(2.0,), hold_to=settings["hold_to"])
-    model, _ = paper.condition(settings["condition"])
-    t0 = time.perf_counter()
-    prob = build_problem(exp.specimen, exp.test, model,
-                         MeshOptions(maxh=settings["hf"], order=settings["order"]), runs=exp.runs,
-                         jit=jit)
-    tr = integrate(prob, exp.runs[0].history, control="displacement", rtol=settings["rtol"],
-                   dt0=settings.get("dt0"))
-    i = int(np.argmax(tr.force))
-    data = {"settings": settings, "key": key, "ndof": prob.ndof, "steps": int(tr.stats["steps"]),
-            "wall_time_s": time.perf_counter() - t0,
-            "values": {"peak_force": float(tr.force[i]),
-                       "fls_at_peak": float(tr.fluid_force[i] / tr.force[i]),
-                       "final_force": float(tr.force[-1])}}
-    write_json(cache, data)
-    log(f"  {key}: {data['ndof']} dofs, {data['steps']} steps, {data['wall_time_s']:.0f} s")
-    return data
-
-
-def run_sliding(settings: dict, out: Path, *, progress=False, log=print, jit=False) -> dict:
-    s = {"hf": settings["hf"], "order": settings["order"], "rtol": settings["rtol"],
-         "cycles": settings["cycles"], "dt0": settings.get("dt0")}
-    if settings.get("t_end"):
-        s["t_end"] = settings["t_end"]
-    r = sliding.run_case(settings["condition"], "sliding", s, out, progress=progress, log=log,
-                     snapshot=False, jit=jit)
-    sm = r["summary"]
-    return {"settings": settings, "key": r["key"], "ndof": r["ndof"], "steps": r["steps"],
-            "wall_time_s": r["wall_time_s"],
-            "values": {"fls_ramp_end": sm["ramp_end"]["fls"], "fls_end": sm["end"]["fls"],
-                       "fls_mean_last_cycle": sm["fls_mean_last_cycle"],
-                       "depth_end": sm["end"]["depth"]}}
-
-
-RUNNERS = {"stationary": run_stationary, "sliding": run_sliding}
 
 
 # ----------------------------------------------------------------------------- analysis
@@ -179,6 +130,20 @@ def print_case(case, tables, out=print):
         out("\n(in brackets: relative error against the reference)")
 
 
+def _level_key(settings: dict) -> str:
+    return json.dumps(settings, sort_keys=True)
+
+
+def solve_levels(case: str, settings: list, out: Path, args) -> dict:
+    """Every distinct level once (the sweeps share their base point), through the executor of
+    --workers / --scheduler (serial by default): level key -> result."""
+    todo = list({_level_key(s): s for s in settings}.values())
+    tasks = [(case, s, str(out), args.jit) for s in todo]
+    with study_executor(args.workers, args.scheduler) as ex:
+        results = ex.map(level_task, tasks)
+    return {_level_key(s): r for s, r in zip(todo, results)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cases", default="stationary,sliding")
@@ -195,6 +160,7 @@ def main(argv=None) -> int:
                     help="machine-code integrands (~10 s of compiler for a new model with "
                          "the precompiled header, ~2 s from the object cache; same results)")
     ap.add_argument("--out", type=Path, default=ROOT / "studies" / "output" / "convergence_indentation")
+    add_executor_options(ap)
     args = ap.parse_args(argv)
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
     if not cases or any(c not in RUNNERS for c in cases):
@@ -222,9 +188,11 @@ def main(argv=None) -> int:
         if args.sliding_condition and case == "sliding":
             cfg["condition"] = paper._check(args.sliding_condition)
         print(f"{case}: {cfg}, base {base}")
+        sweeps = sweeps_for(case, cfg, base)
+        done = solve_levels(case, [s for _, _, settings in sweeps for s in settings], out, args)
         tables = {}
-        for sweep, levels, settings in sweeps_for(case, cfg, base):
-            runs = [RUNNERS[case](s, out, jit=args.jit) for s in settings]
+        for sweep, levels, settings in sweeps:
+            runs = [done[_level_key(s)] for s in settings]
             an = {q: analyse(levels, [r["values"][q] for r in runs], extrapolate=sweep != "order")
                   for q, _ in QUANTITIES[case]}
             tables[sweep] = {"runs": runs, "analysis": an}

@@ -31,7 +31,10 @@ The paper's claims checked (printed with the numbers they rest on):
 
     python studies/sliding_load_support.py [--conditions ABCDE] [--modes stationary,sliding]
         [--cycles 23] [--hf 0.1] [--order 1] [--rtol 1e-3] [--out DIR] [--resume] [--quick]
+        [--workers N | --scheduler ADDRESS]
 
+``--workers N`` solves the runs (independent) in N local worker processes, ``--scheduler
+ADDRESS`` on a Dask cluster (:mod:`ngcart.loop.executor`); the results are the same.
 ``--quick``: hf 0.3 mm, order 1, rtol 2e-2, half a second of sliding (0 -> +2 mm, t_end = 1.5 s); the
 tests run it.  ``--t-end`` ends the runs earlier than 1 + 4 cycles s.
 """
@@ -52,7 +55,8 @@ from ngcart.fem.outputs import MU_EQ, PHI
 from ngcart.io.errors import SolverError
 from ngcart.io.results import write_atomic, write_json
 from ngcart.paper import conditions as paper
-from ngcart.paper.sliding import CYCLE, DT0, run_case
+from ngcart.loop.executor import add_executor_options, study_executor
+from ngcart.paper.sliding import CYCLE, DT0, case_task, run_case  # noqa: F401 (study.run_case: tests)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -304,6 +308,7 @@ def parse_args(argv):
                     help="compile the integrands to machine code: ~10 s of compiler time for a "
                          "new model (precompiled header), ~2 s once compiled (object cache), "
                          "then about 2x faster (use for the 92 s runs)")
+    add_executor_options(ap)
     args = ap.parse_args(argv)
     base = QUICK if args.quick else DEFAULTS
     settings = {k: (getattr(args, k) if getattr(args, k) is not None else base[k])
@@ -334,14 +339,22 @@ def main(argv=None) -> int:
     print(f"settings: {settings} (t_end = {t_end:g} s), conditions {''.join(conds)}, "
           f"modes {', '.join(modes)}, out {out}")
     res, failures = {}, {}
-    for c in conds:
-        for m in modes:
-            try:
-                res[(c, m)] = run_case(c, m, settings, out, resume=args.resume,
-                                       progress=not args.no_progress, jit=args.jit)
-            except SolverError as e:        # report it, run the others; claims needing it: n/a
-                failures[f"{c} {m}"] = str(e)
-                print(f"  {c} {m}: FAILED: {e}")
+    cases = [(c, m) for c in conds for m in modes]
+    with study_executor(args.workers, args.scheduler) as ex:
+        # progress bars only when the runs go one after the other here
+        bars = not args.no_progress and ex.kind == "serial"
+        tasks = [dict(cond=c, mode=m, settings=settings, out=out, resume=args.resume,
+                      progress=bars, jit=args.jit) for c, m in cases]
+        for i, data, err in ex.as_completed(case_task, tasks):
+            c, m = cases[i]
+            if isinstance(err, SolverError):  # report it, run the others; claims needing it: n/a
+                failures[f"{c} {m}"] = str(err)
+                print(f"  {c} {m}: FAILED: {err}")
+            elif err is not None:
+                raise err
+            else:
+                res[(c, m)] = data
+    res = {k: res[k] for k in cases if k in res}
     print_tables(res, conds, t_end)
     cl = claims(res, t_end)
     print_claims(cl)

@@ -235,6 +235,31 @@ def test_sliding_load_support_quick_one_condition(tmp_path, capsys):
     assert capsys.readouterr().out.count("cached") == 2     # finished runs are not recomputed
 
 
+def test_sliding_study_runs_in_worker_processes_as_serially(tmp_path, capsys):
+    """--workers 2 solves the independent runs in two worker processes (ngcart.loop.executor):
+    the same summary rows as the serial study, bit for bit (wall times aside)."""
+    study = load_study("sliding_load_support")
+    rows = {}
+    for name, extra in (("serial", []), ("workers", ["--workers", "2"])):
+        assert study.main(["--quick", "--no-progress", "--conditions", "A", "--t-end", "1.2",
+                           "--out", str(tmp_path / name), *extra]) == 0
+        summary = json.loads((tmp_path / name / "summary.json").read_text())
+        rows[name] = [{k: v for k, v in r.items() if k != "wall_time_s"} for r in summary["rows"]]
+    capsys.readouterr()
+    assert len(rows["serial"]) == 2 and rows["serial"] == rows["workers"]
+
+
+def test_study_executor_choices():
+    from ngcart.io.errors import InputError
+    from ngcart.loop.executor import ProcessExecutor, SerialExecutor, study_executor
+    assert type(study_executor(1)) is SerialExecutor
+    ex = study_executor(3)
+    assert isinstance(ex, ProcessExecutor) and ex.workers == 3
+    ex.close()
+    with pytest.raises(InputError, match="--workers 0"):
+        study_executor(0)
+
+
 @pytest.mark.slow
 def test_sliding_load_support_quick(tmp_path, capsys):
     """--quick for all conditions (ten runs of the device, minutes with the current solver)."""

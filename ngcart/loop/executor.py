@@ -183,6 +183,27 @@ class DaskExecutor(SerialExecutor):
             self._cluster.close()
 
 
+def add_executor_options(parser) -> None:
+    """``--workers N`` (local worker processes; 1: serial, in this process) and ``--scheduler
+    ADDRESS`` (an existing Dask cluster) on a study's argument parser; see :func:`study_executor`."""
+    parser.add_argument("--workers", type=int, default=1, metavar="N",
+                        help="independent runs in N local worker processes (default 1: serially here)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="independent runs as tasks of the Dask cluster at ADDRESS, e.g. "
+                             "tcp://10.0.0.5:8786 (started with 'dask scheduler' / 'dask worker')")
+
+
+def study_executor(workers: int = 1, scheduler: str | None = None):
+    """The executor of :func:`add_executor_options`: the Dask cluster at ``scheduler``, else
+    ``workers`` local processes, else (one worker) serial."""
+    if scheduler:
+        return DaskExecutor(scheduler)
+    if workers < 1:
+        raise InputError(f"--workers {workers}: needs at least one worker", where="--workers",
+                         fix="give a positive number (1: serially in this process)")
+    return ProcessExecutor(workers) if workers > 1 else SerialExecutor()
+
+
 def make_executor(kind: str = "serial", workers: int | None = None, *, address: str | None = None):
     """An executor by name: "serial", "processes" (local worker processes) or "dask"."""
     if kind == "serial":
@@ -194,4 +215,5 @@ def make_executor(kind: str = "serial", workers: int | None = None, *, address: 
     raise InputError(f"unknown executor {kind!r}", fix="choose serial, processes or dask")
 
 
-__all__ = ["SerialExecutor", "ProcessExecutor", "DaskExecutor", "make_executor", "worker_cache"]
+__all__ = ["SerialExecutor", "ProcessExecutor", "DaskExecutor", "make_executor", "worker_cache",
+           "add_executor_options", "study_executor"]

@@ -5,8 +5,8 @@
 and returns the force table, W_p/W and mu_eff at the ramp end and at the end
 (:func:`summarise`) and flow snapshots near the indenter (:func:`flow_snapshot`, the data of the
 paper's Fig. 9-10); the result is cached in ``out/runs/<key>.json``.  Used by
-studies/sliding_load_support.py, studies/convergence_indentation.py and
-studies/indentation_speeds.py.
+studies/sliding_load_support.py, studies/convergence_indentation.py (:mod:`ngcart.paper.levels`)
+and studies/indentation_speeds.py; :func:`case_task` is :func:`run_case` as an executor task.
 """
 from __future__ import annotations
 
@@ -158,3 +158,9 @@ def run_case(cond: str, mode: str, settings: dict, out: Path, *, resume=False, p
     log(f"  {key}: {data['steps']} steps, {prob.ndof} dofs, {wall:.0f} s wall, "
         f"FLS(1 s) {summary['ramp_end']['fls']:.4f}, FLS({t_end:g} s) {summary['end']['fls']:.4f}")
     return data
+
+
+def case_task(kw: dict) -> dict:
+    """:func:`run_case` from its keyword arguments (cond, mode, settings, out, ...): a picklable
+    task for the executors of :mod:`ngcart.loop.executor`."""
+    return run_case(**kw)

@@ -220,3 +220,31 @@ def test_sliding_steps_follow_the_path_not_the_advected_pressure(strip_mesh):
     assert a.stats["steps"] <= b.stats["steps"]
     fls_a, fls_b = a.fluid_force[-1] / a.force[-1], b.fluid_force[-1] / b.force[-1]
     assert abs(fls_a / fls_b - 1) < 0.01, (fls_a, fls_b)
+
+
+def test_split_tangent_is_the_full_linearisation(strip_mesh):
+    """The tangent of :class:`ngcart.fem.active_set.SplitJacobian` against NGSolve's own
+    linearisation of the residual form (an independent path): fresh, and lagged at the same
+    state after theta changed (then V + (theta - theta_V) J_darcy + J_surface is exact), both
+    to 1e-12 of the largest entry; at a moved state the lagged tangent differs."""
+    model = Biphasic("finite", ["strain_permeability"], M=4.0)
+    prob = IndentationProblem(strip_mesh, model, radius=R, thickness=1.5, order=1)
+    integrate(prob, _ramp(0.1, 0.5, 0.2), control="displacement")
+    vals = prob.a.mat.AsVector().FV().NumPy()
+
+    def full():
+        prob.a.AssembleLinearization(prob.gf.vec)
+        return vals.copy()
+    assert prob.assemble_jacobian(refresh=True)
+    fresh = vals.copy()
+    ref = full()
+    scale = np.max(np.abs(ref))
+    assert np.max(np.abs(fresh - ref)) < 1e-12 * scale
+    prob.theta.Set(0.5 * prob.theta.Get())
+    assert not prob.assemble_jacobian()
+    lagged = vals.copy()
+    assert np.max(np.abs(lagged - full())) < 1e-12 * scale
+    prob.gf.vec.FV().NumPy()[prob.blocks["u"]] *= 1.5
+    assert not prob.assemble_jacobian()
+    moved = vals.copy()
+    assert np.max(np.abs(moved - full())) > 1e-6 * scale

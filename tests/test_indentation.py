@@ -225,8 +225,8 @@ def test_sliding_steps_follow_the_path_not_the_advected_pressure(strip_mesh):
 def test_split_tangent_is_the_full_linearisation(strip_mesh):
     """The tangent of :class:`ngcart.fem.active_set.SplitJacobian` against NGSolve's own
     linearisation of the residual form (an independent path): fresh, and lagged at the same
-    state after theta changed (then V + (theta - theta_V) J_darcy + J_surface is exact), both
-    to 1e-12 of the largest entry; at a moved state the lagged tangent differs."""
+    state after theta changed (the lagged parts then are exact), both to 1e-12 of the largest
+    entry; at a moved state the lagged tangent differs."""
     model = Biphasic("finite", ["strain_permeability"], M=4.0)
     prob = IndentationProblem(strip_mesh, model, radius=R, thickness=1.5, order=1)
     integrate(prob, _ramp(0.1, 0.5, 0.2), control="displacement")

@@ -2,7 +2,7 @@
 around chord iterations on a Jacobian assembled in parts.
 
 :class:`SplitJacobian` writes J = J_solid + theta J_darcy + J_surface into the residual form's
-matrix, reusing the volume part (lagged) and re-assembling the cheap surface part (contact,
+matrix, reusing the volume parts (lagged) and re-assembling the cheap surface part (contact,
 switched seepage) every time.  :class:`ActiveSetNewton` freezes the contact active set
 (:class:`ngcart.fem.contact.CylinderContact`), solves the then smooth system, re-evaluates the
 set and repeats until it is unchanged.  Its convergence test is that of the plain Newton
@@ -19,58 +19,51 @@ from ngcart.fem.newton import Newton, NewtonReport
 
 
 class SplitJacobian:
-    """The Newton tangent of the form ``a`` as J = V + J_surface, V = J_solid + theta J_darcy.
+    """The Newton tangent of the form ``a`` as J = J_solid + theta J_darcy + J_surface.
 
-    ``darcy`` and ``surface`` are forms whose linearisations are the Darcy part per unit theta
-    (the Parameter ``theta``) and the surface part (contact, switched seepage) of ``a``'s, the
-    rest of ``a`` being the solid part; ``model``: its parameter values decide when the lagged
-    volume part is stale; ``gf``: the state."""
+    ``solid``, ``darcy`` and ``surface`` are forms whose linearisations add up to ``a``'s
+    (``darcy`` per unit theta, the Parameter ``theta``); ``model``: its parameter values
+    decide when the lagged volume parts are stale; ``gf``: the state."""
 
-    def __init__(self, a, darcy, surface, theta, model, gf):
-        self.a, self.darcy, self.surface = a, darcy, surface
+    def __init__(self, a, solid, darcy, surface, theta, model, gf):
+        self.a, self.solid, self.darcy, self.surface = a, solid, darcy, surface
         self.theta, self.model, self.gf = theta, model, gf
         self._jac = None
 
     def assemble(self, refresh: bool = False) -> bool:
         """Write the Newton tangent at the current state into ``a.mat``.
 
-        Fresh (``refresh``, none yet, or the model's parameters changed): ``a``'s own
-        linearisation, one pass over the elements (cheaper than the solid and Darcy parts
-        apart); its volume part V = J - J_surface is kept.  Otherwise the surface part
-        (boundary elements only, cheap) is re-assembled and added to the lagged V; when theta
-        changed since (a new step size), V gets (theta - theta_V) J_darcy with the Darcy part
-        assembled at the current state (exact for a linear model).  Returns True when the tangent
-        is the full one at this state."""
+        The surface part (boundary elements only, cheap) is assembled every time; the volume
+        parts are reused from the last ``refresh`` (lagged; exact for a linear model) and
+        re-assembled when ``refresh`` is set, when none exist yet or when the model's
+        parameters changed.  Returns True when the volume parts were (re)assembled here."""
         x = self.gf.vec
+        if self._jac is None:
+            self.a.AssembleLinearization(x)             # the full sparsity pattern
+            cols = np.asarray(self.a.mat.CSR()[1]).astype(np.int64)
+            ptr = np.asarray(self.a.mat.CSR()[2]).astype(np.int64)
+            rows = np.repeat(np.arange(len(ptr) - 1), np.diff(ptr))
+            self._jac = {"keys": rows.astype(np.int64) * self.gf.space.ndof + cols, "maps": {}}
         jac = self._jac
         key = tuple(self.model.values.values())
-        fresh = refresh or jac is None or "V" not in jac or jac.get("values") != key
-        theta = self.theta.Get()
+        fresh = refresh or "S" not in jac or jac.get("values") != key
         if fresh:
-            self.a.AssembleLinearization(x)
-            if jac is None:
-                cols = np.asarray(self.a.mat.CSR()[1]).astype(np.int64)
-                ptr = np.asarray(self.a.mat.CSR()[2]).astype(np.int64)
-                rows = np.repeat(np.arange(len(ptr) - 1), np.diff(ptr))
-                jac = self._jac = {"keys": rows * self.gf.space.ndof + cols, "maps": {}}
-            B = self._assembled(self.surface, "B")
-            V = self.a.mat.AsVector().FV().NumPy().copy()
-            V[jac["maps"]["B"]] -= B
-            jac.update(V=V, theta=theta, values=key)
-            return True
-        B = self._assembled(self.surface, "B")
-        if theta != jac["theta"]:
+            theta = self.theta.Get()
+            jac["S"] = self._assembled(self.solid, "S")
             self.theta.Set(1.0)
             try:
-                D = self._assembled(self.darcy, "D")
+                jac["D"] = self._assembled(self.darcy, "D")
             finally:
                 self.theta.Set(theta)
-            jac["V"][jac["maps"]["D"]] += (theta - jac["theta"]) * D
-            jac["theta"] = theta
+            jac["values"] = key
+        B = self._assembled(self.surface, "B")
+        maps = jac["maps"]
         vals = self.a.mat.AsVector().FV().NumPy()
-        vals[:] = jac["V"]
-        vals[jac["maps"]["B"]] += B
-        return False
+        vals[:] = 0.0
+        vals[maps["S"]] += jac["S"]
+        vals[maps["D"]] += self.theta.Get() * jac["D"]
+        vals[maps["B"]] += B
+        return fresh
 
     def _assembled(self, form, name):
         """Assemble ``form``'s linearisation; its values (a copy) and, first time, its map
@@ -90,9 +83,9 @@ class SplitJacobian:
         return vals.copy()
 
     def invalidate(self):
-        """Forget the lagged volume part: the next :meth:`assemble` assembles it afresh."""
+        """Forget the lagged volume parts: the next :meth:`assemble` assembles them afresh."""
         if self._jac is not None:
-            for k in ("V", "theta", "values"):
+            for k in ("S", "D", "values"):
                 self._jac.pop(k, None)
 
 

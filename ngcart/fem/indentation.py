@@ -172,10 +172,14 @@ class IndentationProblem(CylinderContact, Device):
         self.theta, self.c1, self.c2, self.dt = fc.theta, fc.c1, fc.c2, fc.dt
         a = BilinearForm(self.X)
         add_biphasic_terms(a, fc, self._compiled)
-        # the parts of the Jacobian (see assemble_jacobian): Darcy per unit theta, and the
-        # surface terms that switch with the contact state (the rest of a is the solid part)
-        self.a_darcy, self.a_bnd = BilinearForm(self.X), BilinearForm(self.X)
-        self.a_darcy += self._compiled(fc.terms["darcy"]) * dx
+        # the Jacobian in parts (see assemble_jacobian): solid (theta-free), Darcy per unit
+        # theta, and the surface terms that switch with the contact state
+        terms = fc.terms
+        self.a_solid, self.a_darcy, self.a_bnd = (BilinearForm(self.X) for _ in range(3))
+        self.a_solid += Variation(self._compiled(terms["energy"]) * dx)
+        for term in terms["residuals"]:
+            self.a_solid += self._compiled(term) * dx
+        self.a_darcy += self._compiled(terms["darcy"]) * dx
         dsg = ds(self.top, intrules={SEGM: self._seal_rule})
         self._dseep = ds(self.top, intrules={SEGM: self._seep_rule})
         contact, ind_implicit = self._contact_terms(trial, test, self.load / self.top_length, dsg)
@@ -190,8 +194,8 @@ class IndentationProblem(CylinderContact, Device):
             a += seep_sides
             self.a_darcy += seep_sides
         self.a = a
-        self.split_jacobian = SplitJacobian(a, self.a_darcy, self.a_bnd, self.theta, self.model,
-                                            self.gf)
+        self.split_jacobian = SplitJacobian(a, self.a_solid, self.a_darcy, self.a_bnd, self.theta,
+                                            self.model, self.gf)
         # observables on the solution
         uh, ph, lh, dh = self._split(self.gf.components)
         gh, nh = self.gap(uh, dh)

@@ -181,6 +181,7 @@ class ActiveSetNewton(Newton):
         rep.factorisations += 1
         dun = self._solve_du(inv)
         corr = self._corr(scales)
+        visited, cycling = {prob.frozen_active_set.tobytes()}, False
         it = 0
         while it < self.maxit:
             if not np.all(np.isfinite(dun)):
@@ -246,10 +247,16 @@ class ActiveSetNewton(Newton):
                 return rep
             # semi-smooth phase: while the corrections are large, re-evaluate the active set
             # after every iteration (classical semi-smooth Newton); once they are small it stays
-            # frozen and the iteration is smooth (the outer loop checks the final set)
+            # frozen and the iteration is smooth (the outer loop checks the final set, the
+            # frozen set; a set seen before in this solve is a cycle (typically a point at the
+            # receding contact edge and its seal flipping each other): the set is then kept
+            # and the iteration goes on smoothly, and the outer loop judges the result
             refresh = theta > self.RHO_REFRESH or alpha < 1.0
-            changed = corr > self.SSN_SWITCH and prob.reselect_active_set()
+            changed = corr > self.SSN_SWITCH and not cycling and prob.reselect_active_set()
             if changed:
+                sig = prob.frozen_active_set.tobytes()
+                cycling = sig in visited
+                visited.add(sig)
                 self.residual(x, free_np)       # the residual depends on the frozen set
             if changed or refresh:
                 inv = self._factor(free, refresh=refresh)

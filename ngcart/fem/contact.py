@@ -269,6 +269,12 @@ class CylinderContact:
         self._frozen = np.concatenate([self.point_status()[2], self.seal_status()[1]])
         return self._frozen
 
+    @property
+    def frozen_active_set(self) -> np.ndarray:
+        """The flags of the last :meth:`freeze_active_set` (collocation points, then seal
+        points)."""
+        return self._frozen
+
     def reselect_active_set(self) -> bool:
         """Re-freeze the active set at the current iterate; True if it changed (counted)."""
         old = self._frozen

@@ -29,6 +29,9 @@ class SplitJacobian:
         self.a, self.solid, self.darcy, self.surface = a, solid, darcy, surface
         self.theta, self.model, self.gf = theta, model, gf
         self._jac = None
+        #: counts the (re)assemblies and invalidations of the volume parts: a factorisation
+        #: made at an earlier version does not hold the current lagged tangent
+        self.version = 0
 
     def assemble(self, refresh: bool = False) -> bool:
         """Write the Newton tangent at the current state into ``a.mat``.
@@ -56,6 +59,7 @@ class SplitJacobian:
             finally:
                 self.theta.Set(theta)
             jac["values"] = key
+            self.version += 1
         B = self._assembled(self.surface, "B")
         maps = jac["maps"]
         vals = self.a.mat.AsVector().FV().NumPy()
@@ -87,6 +91,7 @@ class SplitJacobian:
         if self._jac is not None:
             for k in ("S", "D", "values"):
                 self._jac.pop(k, None)
+        self.version += 1
 
 
 class ActiveSetNewton(Newton):
@@ -106,6 +111,9 @@ class ActiveSetNewton(Newton):
 
     #: contraction of successive corrections above which the lagged volume tangent is renewed
     RHO_REFRESH = 0.05
+    #: a full step with a fresh tangent is taken once although the next correction grows by
+    #: up to this factor (the fibres' tension-only switch crossed; damped if it repeats)
+    THETA_OVERSHOOT = 4.0
     #: scaled correction above which the active set is re-evaluated after a Newton iteration
     SSN_SWITCH = 1e-3
 
@@ -119,6 +127,7 @@ class ActiveSetNewton(Newton):
         self.max_updates = max_updates
         self._inv = None
         self._exact = False
+        self._tangent_at = None   # _tangent_key of the factorisation in _inv
         self.refreshes = 0
         self.trace = None         # a list: every iteration's correction, contraction, renewals
 
@@ -149,6 +158,20 @@ class ActiveSetNewton(Newton):
         self._exact = fresh
         return inv
 
+    def _tangent_key(self, free):
+        """What the factorised tangent depends on besides the (lagged) state: the free dofs,
+        the step coefficient theta, the frozen active set, the parameter values and the version
+        of the lagged volume parts."""
+        prob = self.problem
+        return (id(free), prob.theta.Get(), prob.frozen_active_set.tobytes(),
+                tuple(prob.model.values.values()), prob.jacobian_version)
+
+    def _tangent(self, free, *, refresh=False):
+        """:meth:`_factor`, remembering what the factorisation holds (:meth:`_tangent_key`)."""
+        inv = self._factor(free, refresh=refresh)
+        self._tangent_at = self._tangent_key(free)
+        return inv
+
     def _factorise(self, free, key):          # the base class's hook (unused by solve below)
         return self._factor(free)
 
@@ -167,7 +190,13 @@ class ActiveSetNewton(Newton):
         computed at once; theta = |du'|/|du| is the contraction.  theta < 1 accepts the update
         and du' is the next correction (no extra residual or solve); theta > RHO_REFRESH renews
         the tangent (volume parts re-assembled at the current iterate); theta >= 1 with a fresh
-        tangent halves the step.  Converged when the correction just applied was below tol, or
+        tangent halves the step, except once in a row for theta < THETA_OVERSHOOT: the tangent
+        is exact on either side of the fibres' tension-only switch (e_a = 0 at Gauss points),
+        and a correction that crosses it grows the next one without being a wrong direction
+        (semi-smooth Newton; Deuflhard's damping is meant for a smooth nonlinearity).  The
+        first iteration of a step reuses the last step's factorisation when the step
+        coefficient, the frozen set and the parameters are the same (:meth:`_tangent_key`).
+        Converged when the correction just applied was below tol, or
         when the one about to be applied is below tol (it is applied without a new residual:
         with contraction theta the error left is ~ theta |du'| < tol)."""
         prob = self.problem
@@ -177,11 +206,18 @@ class ActiveSetNewton(Newton):
             rep.reason = "residual is not finite"
             return rep
         trace = self.trace
-        inv = self._factor(free)
-        rep.factorisations += 1
+        if self._inv is not None and self._inv[0] is free \
+                and self._tangent_at == self._tangent_key(free):
+            # the last step's factorisation, at the same step coefficient and frozen set:
+            # a chord iteration (the monotonicity test below renews it if it does not serve)
+            inv, self._exact = self._inv[1], False
+        else:
+            inv = self._tangent(free)
+            rep.factorisations += 1
         dun = self._solve_du(inv)
         corr = self._corr(scales)
         visited, cycling = {prob.frozen_active_set.tobytes()}, False
+        over = False
         it = 0
         while it < self.maxit:
             if not np.all(np.isfinite(dun)):
@@ -203,11 +239,14 @@ class ActiveSetNewton(Newton):
                     theta = self._corr(scales) / max(corr, 1e-300)
                 if theta < 1.0 or corr < 100 * self.tol or alpha < 1.0 / 64 or it >= self.maxit:
                     break
+                if self._exact and alpha == 1.0 and theta < self.THETA_OVERSHOOT and not over:
+                    over = True             # one non-monotone full step (see the docstring)
+                    break
                 if not self._exact:
                     # the lagged tangent is not good enough here: renew it at x0 and redo
                     xn[:] = x0
                     self.res.FV().NumPy()[:] = r0
-                    inv = self._factor(free, refresh=True)
+                    inv = self._tangent(free, refresh=True)
                     rep.factorisations += 1
                     du0 = self._solve_du(inv).copy()
                     corr = self._corr(scales)
@@ -217,6 +256,8 @@ class ActiveSetNewton(Newton):
                 alpha /= 2
                 if trace is not None:
                     trace.append(("damp", alpha, theta))
+            if theta < 1.0:
+                over = False
             rep.residuals.append(rnorm)
             rep.iterations = it
             if not math.isfinite(rnorm):
@@ -259,7 +300,7 @@ class ActiveSetNewton(Newton):
                 visited.add(sig)
                 self.residual(x, free_np)       # the residual depends on the frozen set
             if changed or refresh:
-                inv = self._factor(free, refresh=refresh)
+                inv = self._tangent(free, refresh=refresh)
                 rep.factorisations += 1
                 dun = self._solve_du(inv)
                 new = self._corr(scales)

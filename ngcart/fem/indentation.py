@@ -220,6 +220,12 @@ class IndentationProblem(CylinderContact, Device):
         (re)assembled at this state."""
         return self.split_jacobian.assemble(refresh)
 
+    @property
+    def jacobian_version(self) -> int:
+        """Changes whenever the lagged volume tangent is re-assembled or forgotten
+        (:attr:`ngcart.fem.active_set.SplitJacobian.version`)."""
+        return self.split_jacobian.version
+
     def invalidate_jacobian(self):
         """Forget the lagged volume tangent: the next factorisation assembles it afresh (called
         at checkpoints, so that a resumed run repeats the uninterrupted one exactly)."""

@@ -1,0 +1,90 @@
+"""The iteration policy of the active-set Newton (ngcart.fem.active_set) on a small stand-in
+with a known answer."""
+from types import SimpleNamespace
+
+import ngsolve as ngs
+import numpy as np
+
+from ngcart.fem.active_set import ActiveSetNewton
+
+
+class CubeRoot:
+    """r(u) = int (u^3 - p) v dx on the unit square, solved for u = p^(1/3) everywhere.
+
+    The frozen "active set" is the index k of p in ``targets``; ``cycle``: every re-selection
+    moves to the next target (a cycle of three sets, as a contact point and its seal at a
+    receding contact edge), else the set never changes.  The device interface is the one
+    ActiveSetNewton calls (:class:`ngcart.fem.indentation.IndentationProblem`)."""
+
+    targets = (1.0, 8.0, 27.0)
+
+    def __init__(self, cycle: bool):
+        mesh = ngs.Mesh(ngs.unit_square.GenerateMesh(maxh=0.5))
+        fes = ngs.H1(mesh, order=1)
+        self.gf = ngs.GridFunction(fes)
+        self.gf.Set(5.0)
+        self.p, self.theta = ngs.Parameter(self.targets[0]), ngs.Parameter(1.0)
+        u, v = fes.TnT()
+        self.a = ngs.BilinearForm(fes)
+        self.a += (u * u * u - self.p) * v * ngs.dx
+        self.free, self.ndof = fes.FreeDofs(), fes.ndof
+        self.blocks = {"u": np.arange(fes.ndof)}
+        self.solver, self.contact_tol = "umfpack", 1e-5
+        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0}
+        self.model = SimpleNamespace(values={}, linear=False)
+        self.jacobian_version = 0
+        self.cycle, self.k = cycle, 0
+
+    def assemble_jacobian(self, refresh=False):
+        self.a.AssembleLinearization(self.gf.vec)
+        return True
+
+    @property
+    def frozen_active_set(self):
+        return np.array([self.k])
+
+    def freeze_active_set(self):
+        return self.frozen_active_set
+
+    def reselect_active_set(self):
+        if not self.cycle:
+            return False
+        self.k = (self.k + 1) % len(self.targets)
+        self.p.Set(self.targets[self.k])
+        return True
+
+    def active_set_check(self, scales):
+        return True, 0.0, self.frozen_active_set
+
+
+def test_a_cycling_active_set_is_kept_and_the_solve_converges():
+    """Without the cycle rule every iteration re-selects (corrections stay above SSN_SWITCH
+    since the root jumps) and the solve fails after maxit iterations."""
+    prob = CubeRoot(cycle=True)
+    newton = ActiveSetNewton(prob, tol=1e-9)
+    rep = newton.solve(prob.free, scales={"u": 1.0})
+    assert rep.converged, rep.reason
+    assert rep.iterations < newton.maxit
+    u = prob.gf.vec.FV().NumPy()
+    np.testing.assert_allclose(u, prob.targets[prob.k] ** (1 / 3), rtol=1e-8)
+
+
+def test_the_last_factorisation_starts_the_next_solve_until_the_tangent_changes():
+    prob = CubeRoot(cycle=False)
+    newton = ActiveSetNewton(prob, tol=1e-9)
+    scales = {"u": 1.0}
+    assert newton.solve(prob.free, scales=scales).converged
+    u = prob.gf.vec.FV().NumPy()
+    u *= 1 + 1e-4                       # a nearby start: the chord with the old tangent serves
+    rep = newton.solve(prob.free, scales=scales)
+    assert rep.converged and rep.factorisations == 0
+    np.testing.assert_allclose(u, 1.0, rtol=1e-8)
+    u *= 1 + 1e-4
+    prob.jacobian_version += 1          # the lagged tangent was re-assembled or forgotten
+    rep = newton.solve(prob.free, scales=scales)
+    assert rep.converged and rep.factorisations >= 1
+    u *= 1 + 1e-4
+    prob.theta.Set(0.5)                 # another step coefficient
+    rep = newton.solve(prob.free, scales=scales)
+    assert rep.converged and rep.factorisations >= 1
+

@@ -1,4 +1,5 @@
-"""Time integration: observed order of BE and BDF2, step cut-back, and error control.
+"""Time integration: observed order of BE and BDF2, step cut-back, error control and the step
+after a rejection.
 
 The references are the same spatial discretisation on a much finer uniform grid, so the
 differences are pure time-discretisation errors.  Rates from dt = T/16 ... T/64 (pre-asymptotic
@@ -9,7 +10,7 @@ import pytest
 
 from ngcart.fem import newton as newton_mod
 from ngcart.fem.setups import MeshOptions, build_problem
-from ngcart.fem.stepper import integrate
+from ngcart.fem.stepper import _reject_order, integrate
 from ngcart.io.errors import SolverError
 from ngcart.verification.cases import CASES
 
@@ -178,3 +179,14 @@ def test_no_step_below_the_minimum_is_tried(unconfined, monkeypatch):
         integrate(prob, case.experiment.runs[0].history, control="displacement", dt0=1e-10)
     assert tried == pytest.approx([1e-10, 2.5e-11])
     assert min(tried) >= stepper.MIN_STEP_FRACTION * 8.0
+
+
+def test_order_after_a_rejection():
+    q, t = 2, 1.0
+    assert _reject_order(q, 0.1, 4.0, t, None) == 3             # a first rejection: h^(q+1)
+    assert _reject_order(q, 0.05, 3.0, t, (0.5, 0.1, 4.0)) == 3  # another t: a first one
+    # the same t: the order the two estimates show, within [1, q + 1]
+    assert _reject_order(q, 0.05, 2.0, t, (t, 0.1, 4.0)) == pytest.approx(1.0)
+    assert _reject_order(q, 0.05, 4.0 / 2 ** 1.5, t, (t, 0.1, 4.0)) == pytest.approx(1.5)
+    assert _reject_order(q, 0.05, 0.1, t, (t, 0.1, 4.0)) == 3   # faster than h^3: h^3
+    assert _reject_order(q, 0.05, 5.0, t, (t, 0.1, 4.0)) == 1   # the error grew: h^1

@@ -21,6 +21,7 @@ which is also what a checkpoint stores (:meth:`StepperState.to_dict`).
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -226,6 +227,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     # with sensitivities, the step's tangent must be one factorised in the step (Newton.solve)
     newton_kw = {"sensitivities": True} if tangent is not None else {}
     wall0 = time.perf_counter()
+    last_reject = None          # (t, h, est) of the last rejected attempt from the current t
     while st.t < t_end * (1 - 1e-12):
         t = st.t
         nb = next(b for b in bps if b > t * (1 + 1e-12) + 1e-15)
@@ -291,8 +293,10 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         if est > 1.0 and grid is None:
             st.rejected += 1
             x[:] = st.seg_xs[-1]
-            st.dt = h * max(0.2, 0.9 * est ** (-1.0 / (q + 1)))
+            st.dt = h * max(0.2, 0.9 * est ** (-1.0 / _reject_order(q, h, est, t, last_reject)))
+            last_reject = (t, h, est)
             continue
+        last_reject = None
         # accept
         st.t = t = tn
         st.steps += 1
@@ -332,6 +336,21 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
                  min_J=watch.minimum, min_J_time=watch.time)
     return Trajectory(np.array(st.time), np.array(st.delta), np.array(st.force),
                       np.array(st.fluid_force), np.array(st.iterations), stats)
+
+
+def _reject_order(q: int, h: float, est: float, t: float, last) -> float:
+    """The order p of the error in the step size that the step after a rejection assumes
+    (h_new = 0.9 h est^(-1/p)): q + 1 (the local error of BDF-q) at a first rejection; at a
+    repeated one from the same t, the order the two estimates show, log(est'/est)/log(h'/h),
+    within [1, q + 1] (a kink of the response inside the step, e.g. the contact edge crossing
+    a node or a fibre family switching, makes the error fall like h rather than h^(q+1), and
+    the classical rule then rejects the step again and again)."""
+    if last is None or last[0] != t or not last[1] > h:
+        return q + 1
+    h1, e1 = last[1], last[2]
+    if not e1 > est:
+        return 1.0
+    return min(q + 1.0, max(1.0, math.log(e1 / est) / math.log(h1 / h)))
 
 
 def _check_grid(grid, bps):

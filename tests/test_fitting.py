@@ -138,3 +138,18 @@ def test_the_other_argument_order_still_works_but_is_deprecated(data):
     with pytest.warns(DeprecationWarning, match=r"call fit\(experiment, model\)"):
         res = fit(base_spec(CASE), data, bank=bank, optimize=False)
     assert res.experiment is data and res.nfev == 1
+
+
+def test_the_loops_gain_stop_reaches_the_same_optimum_within_a_tenth_of_a_stderr(data, result):
+    """gain_tol (ngcart.loop.objective): the Gauss-Newton step's predicted chi^2 drop < 0.01 puts
+    every parameter within 0.1 stderr of the optimum scipy's tolerances reach (measured: 0.003 on
+    this seed, 0.014 on others); with grid_span the last evaluations replay a grid, so chi^2
+    carries the adaptive grids' own noise, measured 0.003-0.15 between the two paths."""
+    from ngcart.loop.objective import GAIN_TOL, GRID_SPAN
+    res = fit(data, base_spec(CASE), bank=ForwardBank(data, CASE.options, rtol=CASE.rtol),
+              gain_tol=GAIN_TOL, grid_span=GRID_SPAN)
+    for n in ("E", "k0"):
+        assert abs(res.values[n] - result.values[n]) < 0.1 * result.stderr[n]
+        assert res.stderr[n] == pytest.approx(result.stderr[n], rel=1e-3)
+    assert abs(res.chi2 - result.chi2) < 0.5 and res.success and "Gauss-Newton" in res.message
+    assert res.nfev < result.nfev

@@ -150,7 +150,7 @@ def world(monkeypatch, outcomes, first, held=None, first_verdict="missing-effect
             return Gate(False, ["held-out error does not fall"], held_out_only=True)
         return Gate(ok, reasons)
 
-    def held_out(fit):
+    def held_out(fit, **stop):
         return HeldOut(held[fit.effects[-1] if fit.effects else "base"]) if held else None
 
     monkeypatch.setattr(improve_mod, "leave_one_run_out", held_out)

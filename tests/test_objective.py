@@ -22,6 +22,7 @@ class Decay:
     def __init__(self, fail=None):
         self.model = SimpleNamespace(values={}, set=lambda **kw: None)
         self.fail, self.calls = fail, 0
+        self.grids = [None, None]
 
     def predict(self, values, adapt=True):
         self.calls += 1
@@ -90,3 +91,114 @@ def test_covariance_of_a_linear_model():
     space = SimpleNamespace(dvalue_dtheta=lambda values: np.array([3.0, 1.0, 1.0]))
     se = cov.stderr(space, {})
     assert se["x"] == pytest.approx(3.0 * np.sqrt(cov.matrix[0, 0])) and se["y"] is None and se["z"] is None
+
+
+class TangentDecay(Decay):
+    """Decay with tangent-linear sensitivities (d prediction / d value, exact), as the FEM gives."""
+
+    def tangent_jacobian(self, values, names, adapt=True):
+        self.calls += 1
+        a, b = values["a"], values["b"]
+        e = np.exp(-T / b)
+        cols = {"a": e, "b": a * e * T / b ** 2}
+        pred = [a * e, 0.5 * a * e]
+        return pred, [np.column_stack([f * cols[n] for n in names]) for f in (1.0, 0.5)]
+
+    def tangent_supported(self):
+        return True
+
+
+def tangent_objective(fm, start=None):
+    space = Space(("a", "b"), PARAMS, start or {"a": 1.0, "b": 1.0})
+    measured = Decay().predict({"a": 2.0, "b": 0.7})
+    return Objective(fm, space, {}, measured, 0.1, tangent=True)
+
+
+def test_a_point_evaluated_again_is_read_back_with_its_grids():
+    fm = Decay()
+    obj, _ = objective(fm)
+    th1, th2 = obj.space.theta({"a": 1.0, "b": 1.0}), obj.space.theta({"a": 1.5, "b": 0.8})
+    fm.grids = [np.array([0.0, 1.0]), None]
+    r1 = obj.residuals(th1).copy()
+    fm.grids = [np.array([0.0, 2.0]), None]
+    obj.residuals(th2)
+    r = obj.residuals(th1.copy())
+    assert fm.calls == 2 and obj.nfev == 2 and obj.reused == 1
+    assert np.array_equal(r, r1) and np.array_equal(fm.grids[0], [0.0, 1.0])
+    assert "1 read back" in obj.summary()
+
+
+def test_a_seeded_evaluation_is_not_solved_again_and_equals_the_solve():
+    from ngcart.loop.objective import Evaluation
+    values = {"a": 1.3, "b": 0.9}
+    ref = tangent_objective(TangentDecay())
+    th = ref.space.theta(values)
+    r_ref, J_ref = ref.residuals(th).copy(), ref.jacobian(th)
+    pred, jac = TangentDecay().tangent_jacobian(values, ("b", "a"))
+    fm = TangentDecay()
+    obj = tangent_objective(fm)
+    assert obj.seed(Evaluation(values, ("b", "a"), pred, jac, [None, None]), th)
+    r, J = obj.residuals(th), obj.jacobian(th)
+    assert fm.calls == 0 and obj.nfev == 0
+    assert np.allclose(r, r_ref, rtol=1e-14, atol=1e-14) and np.allclose(J, J_ref, rtol=1e-14)
+    # an evaluation without every free parameter's column is not used
+    assert not tangent_objective(TangentDecay()).seed(
+        Evaluation(values, ("a",), pred, [j[:, 1:] for j in jac], [None, None]), th)
+
+
+def test_the_gauss_newton_gain_is_the_chi2_drop_of_a_linear_model():
+    from ngcart.loop.objective import gauss_newton_gain
+    rng = np.random.default_rng(1)
+    J, r = rng.normal(size=(50, 3)), rng.normal(size=50)
+    step = np.linalg.lstsq(J, -r, rcond=None)[0]
+    assert gauss_newton_gain(J, r, np.ones(3, bool)) == pytest.approx(r @ r - np.sum((r + J @ step) ** 2))
+    held = np.array([True, False, True])      # the second parameter held at its bound
+    step2 = np.linalg.lstsq(J[:, held], -r, rcond=None)[0]
+    assert gauss_newton_gain(J, r, held) == pytest.approx(r @ r - np.sum((r + J[:, held] @ step2) ** 2))
+
+
+def test_the_gain_stop_ends_within_a_tenth_of_a_standard_error():
+    """gain_tol 0.01: every parameter within sqrt(0.01) = 0.1 stderr of the optimum (here the exact
+    one, to 1e-10), with fewer evaluations than scipy's tight tolerances."""
+    from ngcart.loop.optimiser import minimise
+    ends = {}
+    for tol in (None, 0.01):
+        obj = tangent_objective(TangentDecay())
+        lo, hi = obj.space.bounds()
+        th0 = obj.space.theta({"a": 1.0, "b": 1.0})
+        obj.residuals(th0)
+        sol = minimise(obj, th0, {"bounds": (lo, hi), "ftol": 1e-12, "xtol": 1e-12, "max_nfev": 100,
+                                  "verbose": 0}, tol)
+        J = obj.jacobian(sol.x)
+        ends[tol] = (sol.x, np.sqrt(np.diag(np.linalg.inv(J.T @ J))), obj.nfev, sol)
+    x, se, n_exact, _ = ends[None]
+    y, _, n_stop, sol = ends[0.01]
+    assert np.all(np.abs(y - x) <= 0.1 * se) and n_stop < n_exact
+    assert sol.success and "Gauss-Newton" in sol.message
+
+
+class Gridded(Decay):
+    """Decay that records whether each evaluation adapted its grids (adaptive runs set them)."""
+
+    def __init__(self, fail=None):
+        super().__init__(fail)
+        self.adapted = []
+
+    def predict(self, values, adapt=True):
+        self.adapted.append(adapt)
+        if adapt:
+            self.grids = [T.copy(), T.copy()]
+        return super().predict(values, adapt)
+
+
+def test_points_within_the_grid_span_replay_the_grids_and_a_failed_replay_adapts():
+    fm = Gridded(fail=lambda v: v["a"] == 1.02)
+    space = Space(("a", "b"), PARAMS, {"a": 1.0, "b": 1.0})
+    obj = Objective(fm, space, {}, Decay().predict({"a": 2.0, "b": 0.7}), 0.1, tangent=False,
+                    grid_span=0.05)
+    for a in (1.0, 1.03, 1.2, 1.21):               # theta of a = a / 1.0: 1.03 and 1.21 are within 0.05
+        obj.residuals(space.theta({"a": a, "b": 1.0}))
+    assert fm.adapted == [True, False, True, False] and obj.replayed == 2
+    fm.fail = lambda v: v["a"] == 1.22 and fm.adapted[-1] is False     # fails on the replayed grid only
+    assert np.all(np.isfinite(obj.residuals(space.theta({"a": 1.22, "b": 1.0}))))
+    assert fm.adapted[-2:] == [False, True] and obj.failures == 0

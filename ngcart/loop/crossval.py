@@ -4,7 +4,9 @@ For every run i of a fitted experiment: the same model (structure, free paramete
 fitted to the other runs, started at the full-data optimum (a warm start: a few evaluations,
 with the forward models of the full fit, so nothing is meshed or compiled again), and run i is
 predicted with those parameters.  Its held-out misfit is chi2_i = sum((data_i - prediction_i)/sigma)^2;
-the pooled figure is rms/noise = sqrt(sum chi2_i / sum n_i).  A model that captures physics
+the pooled figure is rms/noise = sqrt(sum chi2_i / sum n_i).  With tangent-linear
+sensitivities the full fit's last evaluation (prediction and Jacobian of the kept runs at its
+optimum) seeds each held-out fit, so its start is not solved again.  A model that captures physics
 predicts another speed or amplitude; one that only absorbs misfit does not.
 """
 from __future__ import annotations
@@ -47,9 +49,12 @@ class HeldOut:
                           f"(warm start at the full-data optimum, at most {MAX_NFEV} evaluations)"}
 
 
-def leave_one_run_out(fit, *, max_nfev: int = MAX_NFEV, log=None) -> HeldOut | None:
+def leave_one_run_out(fit, *, max_nfev: int = MAX_NFEV, log=None, reuse: bool = True,
+                      **fit_kw) -> HeldOut | None:
     """Held-out misfit of every run of ``fit`` (a :class:`ngcart.loop.fitting.FitResult`); None with
-    fewer than two runs (nothing to hold out)."""
+    fewer than two runs (nothing to hold out); ``reuse``: seed each held-out fit with the full
+    fit's evaluation at its optimum (module doc); ``fit_kw``: the held-out fits' stopping options
+    (``gain_tol``, ``grid_span`` of :func:`ngcart.loop.fitting.fit`)."""
     from ngcart.loop.fitting import fit as fit_model
     nrun = len(fit.experiment.runs)
     if nrun < 2 or fit.bank is None:
@@ -64,12 +69,13 @@ def leave_one_run_out(fit, *, max_nfev: int = MAX_NFEV, log=None) -> HeldOut | N
         entry = {"name": run.name, "n_points": n}
         try:
             fi = fit_model(sub.experiment, spec, fit.free, noise=fit.noise, noise_source=fit.noise_source,
-                           bank=sub, max_nfev=max_nfev)
+                           bank=sub, max_nfev=max_nfev, seed=fit.evaluation(others) if reuse else None,
+                           **fit_kw)
             one = fit.bank.subset([i]).get(fit.kinematics, fit.effects, fit.options)
             pred = one.predict(fi.values)[0]
             chi2 = float(np.sum(((fit.measured[i] - pred) / fit.noise) ** 2))
             entry.update(chi2=chi2, rms_over_noise=math.sqrt(chi2 / n),
-                         values={k: fi.values[k] for k in fit.free})
+                         values={k: fi.values[k] for k in fit.free}, nfev=fi.nfev)
         except (SolverError, InputError) as e:
             entry.update(chi2=math.inf, rms_over_noise=math.inf, error=str(e))
         out.runs.append(entry)

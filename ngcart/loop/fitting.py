@@ -29,14 +29,14 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ngcart.experiment.noise import estimate_noise
 from ngcart.fem.setups import MeshOptions
-from ngcart.io.errors import InputError, SolverError, UnphysicalStateWarning
+from ngcart.io.errors import InputError, UnphysicalStateWarning
 from ngcart.io.tomlio import closest
 from ngcart.loop.covariance import GAMMA_GOOD, GAMMA_POOR, at_bounds, covariance, identifiability
-from ngcart.loop.objective import Broyden, ExactJacobian, Objective, fmt_values
+from ngcart.loop.objective import Broyden, Evaluation, ExactJacobian, Objective, fmt_values
+from ngcart.loop.optimiser import end_point, minimise, start_point
 from ngcart.loop.sensitivity import ForwardBank, Space
 from ngcart.loop.stats import information_criteria
 from ngcart.physics.model import Biphasic, catalog
@@ -188,6 +188,15 @@ class FitResult:
         fm.grids = [None if g is None else g.copy() for g in self.grids]
         return fm
 
+    def evaluation(self, indices=None) -> Evaluation:
+        """The fit's last evaluation (at the optimum) of the runs ``indices`` (default all): what
+        seeds a fit of those runs started here (:class:`ngcart.loop.objective.Evaluation`)."""
+        indices = range(len(self.times)) if indices is None else indices
+        jv = self.jacobian * self.noise / self.space.dvalue_dtheta(self.values)
+        per_run = np.split(jv, np.cumsum([len(t) for t in self.times])[:-1])
+        return Evaluation(dict(self.values), tuple(self.free), [self.prediction[i] for i in indices],
+                          [per_run[i] for i in indices], [self.grids[i] for i in indices])
+
     def spec(self, free=None) -> ModelSpec:
         return ModelSpec(self.kinematics, tuple(self.effects), dict(self.values),
                          tuple(free or self.free), options=dict(self.options))
@@ -304,7 +313,9 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         options: MeshOptions | None = None, bank: ForwardBank | None = None,
         rtol: float = 1e-4, newton_tol: float = 1e-10, max_nfev: int = 40,
         ftol: float = 1e-4, xtol: float = 1e-5, alternatives=(), sensitivity: str = "auto",
-        update: str = "broyden", optimize: bool = True, verbose: int = 0, log=None) -> FitResult:
+        update: str = "broyden", optimize: bool = True, verbose: int = 0, log=None,
+        gain_tol: float | None = None, grid_span: float | None = None,
+        seed: Evaluation | None = None) -> FitResult:
     """Fit ``model`` (ModelSpec or Biphasic: its values are the start) to every run of ``experiment``.
 
     The order is ``fit(experiment, model)``; ``fit(model, experiment)`` is still accepted but
@@ -323,6 +334,12 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     evaluation).
     ftol, xtol: scipy's stopping tolerances; ftol = 1e-4 stops when chi^2 falls by less than
     1e-4 of itself per step (far below its statistical spread sqrt(2 n)).
+    gain_tol: with tangent-linear sensitivities, stop where the Gauss-Newton step predicts a
+    chi^2 drop below gain_tol (within sqrt(gain_tol) stderr of the optimum); grid_span: replay
+    the time grids of a point within it (:mod:`ngcart.loop.objective`); None: scipy's
+    tolerances only, and every evaluation adapts its grids.
+    seed: an evaluation already done (:meth:`FitResult.evaluation`), read back if the fit
+    evaluates its values (a warm start at another fit's optimum).
     """
     t0 = time.perf_counter()
     if isinstance(experiment, (ModelSpec, Biphasic)) and not isinstance(model, (ModelSpec, Biphasic)):
@@ -354,17 +371,20 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     method = "tangent-linear" if use_tangent else "finite differences on frozen time grids"
     obj = Objective(fm, space, {k: v for k, v in values.items() if k not in free}, measured, sigma,
                     tangent=use_tangent, note=note, log=log,
-                    update=Broyden() if not use_tangent and update == "broyden" else ExactJacobian())
+                    update=Broyden() if not use_tangent and update == "broyden" else ExactJacobian(),
+                    grid_span=grid_span)
     lo, hi = space.bounds()
-    theta0 = _start(obj, values, alternatives, lo, hi)
+    if seed is not None:
+        obj.seed(seed, np.clip(space.theta(dict(values, **seed.values)), lo, hi))
+    theta0 = start_point(obj, values, alternatives, lo, hi)
     if optimize:
         opts = {"bounds": (lo, hi), "ftol": ftol, "xtol": xtol, "max_nfev": max_nfev, "verbose": verbose}
-        sol = _minimise(obj, theta0, opts)
+        sol = minimise(obj, theta0, opts, gain_tol)
         theta, success, message, active = sol.x, bool(sol.success), str(sol.message), sol.active_mask
     else:
         theta, success, message = theta0, True, "evaluated at the given values (no optimisation)"
         active = np.zeros(len(free), int)
-    theta, r, success, message = _end_point(obj, theta, success, message)
+    theta, r, success, message = end_point(obj, theta, success, message)
     J = obj.exact_jacobian(theta)
     pred = obj.prediction
     if obj.unphysical:                # the optimum itself: the user must see it
@@ -411,67 +431,6 @@ def _free_names(free, spec_free, params) -> tuple:
                              fix=(f"did you mean {near!r}? " if near else "")
                              + "choose from " + ", ".join(params))
     return free
-
-
-def _start(obj: Objective, values: dict, alternatives, lo, hi):
-    """theta of the start: ``values`` or the best of the ``alternatives`` (dicts updating them),
-    evaluated last so that the objective's cache and the grids belong to it."""
-    space = obj.space
-    theta0 = np.clip(space.theta(values), lo, hi)
-    r0 = obj.residuals(theta0)
-    for alt in alternatives:
-        th = np.clip(space.theta(dict(values, **alt)), lo, hi)
-        r1 = obj.residuals(th)
-        if np.all(np.isfinite(r1)) and (not np.all(np.isfinite(r0)) or r1 @ r1 < r0 @ r0):
-            theta0, r0 = th, r1
-    if not np.all(np.isfinite(r0)):
-        raise SolverError("the solver fails at the starting parameters "
-                          f"({fmt_values(space.values(theta0))}): "
-                          + (obj.error if obj.error is not None else "non-finite residuals"),
-                          fix="give start values closer to the data in the model file, a smaller "
-                              "load, or an effect that keeps the state valid (see the message)")
-    obj.residuals(theta0)
-    obj.note(f"start: {fmt_values(space.values(theta0))}, rms/noise = {math.sqrt(np.mean(r0 ** 2)):.3f}")
-    return theta0
-
-
-def _minimise(obj: Objective, theta0, opts: dict):
-    """scipy's least_squares on the objective from ``theta0``.  A Broyden Jacobian is approximate:
-    the optimum is checked with the exact one, and the fit finishes with exact Jacobians if a
-    Gauss-Newton step would still lower chi^2 noticeably (more than max(0.1, 10 ftol chi^2))."""
-    sol = _least_squares(obj.residuals, theta0, obj.jacobian, opts)
-    if obj.update.approximate:
-        r1 = obj.residuals(sol.x)
-        J1 = obj.exact_jacobian(sol.x)
-        step = np.linalg.lstsq(J1, -r1, rcond=None)[0]
-        gain = float(r1 @ r1 - np.sum((r1 + J1 @ step) ** 2))
-        if gain > max(0.1, 10 * opts["ftol"] * float(r1 @ r1)):
-            obj.note(f"Broyden Jacobian: a Gauss-Newton step with the exact one still gains {gain:.3g} "
-                     "in chi2; continuing with exact Jacobians")
-            sol = _least_squares(obj.residuals, sol.x, obj.exact_jacobian, opts)
-    return sol
-
-
-def _least_squares(residuals, theta, jac, opts: dict):
-    """scipy's trust-region reflective least squares (non-finite residuals shrink its step)."""
-    with np.errstate(all="ignore"):
-        return least_squares(residuals, theta, jac=jac, method="trf", x_scale=1.0, gtol=1e-10, **opts)
-
-
-def _end_point(obj: Objective, theta, success: bool, message: str):
-    """(theta, r, success, message) at the optimiser's end point, evaluated again (the last
-    evaluation may be a rejected trial), or at the best point evaluated if the solver fails there."""
-    r = obj.residuals(theta).copy()
-    if not np.all(np.isfinite(r)) and obj.best[1] is not None:
-        obj.note(f"the solver fails at the optimiser's end point {fmt_values(obj.space.values(theta))}; "
-                 "reporting the best point evaluated instead (NOT converged)")
-        theta, success = obj.best[1], False
-        message = "ended at the best evaluated point: the solver failed at the optimiser's end point"
-        r = obj.residuals(theta).copy()
-    if not np.all(np.isfinite(r)):
-        raise SolverError("the solver fails at the fitted parameters "
-                          + fmt_values(obj.space.values(theta)))
-    return theta, r, success, message
 
 
 #: GAMMA_GOOD, GAMMA_POOR: the identifiability thresholds (ngcart.loop.covariance), importable here

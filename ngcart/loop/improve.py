@@ -43,6 +43,7 @@ from ngcart.loop.fitting import fit as _fit
 from ngcart.loop.gate import check as gate_check
 from ngcart.loop.meshcheck import Refinement
 from ngcart.loop.moves import free_after
+from ngcart.loop.objective import GAIN_TOL, GRID_SPAN
 from ngcart.loop.stages import FAR, VERDICTS, Improvement, Stage, Trial
 from ngcart.physics.modelfile import ModelSpec
 
@@ -136,7 +137,8 @@ class _Loop:
         return d
 
     def held_out(self, fit):
-        return leave_one_run_out(fit) if self.cross_validate else None
+        stop = {k: self.fit_kw[k] for k in ("gain_tol", "grid_span") if k in self.fit_kw}
+        return leave_one_run_out(fit, **stop) if self.cross_validate else None
 
     def gate(self, cur: Stage, t: Trial):
         """The identifiability gate of the refit ``t`` from the stage ``cur`` (module doc)."""
@@ -264,6 +266,8 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
     t0 = time.perf_counter()
     fit_kw = dict(fit_kw or {})
     fit_kw.setdefault("log", log)        # the fits report their evaluations to the caller's log
+    fit_kw.setdefault("gain_tol", GAIN_TOL)       # stop within 0.1 stderr of each optimum
+    fit_kw.setdefault("grid_span", GRID_SPAN)     # replay grids near an optimum
     loop = _Loop(candidates=candidates, alpha=alpha, max_tries=max_tries,
                  cross_validate=cross_validate, fit_kw=fit_kw, log=log, refine=refine)
     first = fitted or _fit(experiment, model, free, options=options, bank=bank, **fit_kw)

@@ -11,13 +11,37 @@ or finite differences on frozen grids (:func:`ngcart.loop.sensitivity.fd_jacobia
 :class:`Broyden` applies Broyden's rank-one update (Broyden 1965; Dennis & Schnabel 1996,
 Sec. 8.1) along the accepted step.  The last evaluated point is cached (scipy evaluates the
 start again; the Jacobian reuses its prediction as the base of the difference quotient), and so
-is the best (lowest chi^2) point evaluated.  A parameter set where the solver fails gives
+is the best (lowest chi^2) point evaluated; the last POINTS evaluated points are kept with their
+predictions, Jacobians and time grids, so a point evaluated again (the best of several starts, a
+Jacobian at an earlier trial point, the optimiser's end point) is read back, not solved again
+(the solver is deterministic: the same numbers).  A fit may be *seeded* with an evaluation done
+elsewhere (:class:`Evaluation`: a leave-one-run-out fit starts at the full fit's optimum, whose
+prediction and tangent-linear Jacobian of the kept runs are known).
+
+Stopping (``gain_tol``): at an accepted point with an exact Jacobian J the Gauss-Newton step s
+predicts the chi^2 drop ||J s||^2 = r^T J (J^T J)^-1 J^T r; below ``gain_tol`` the point lies
+within sqrt(gain_tol) (unscaled) standard errors of the linearised optimum in every parameter
+(|d theta_i| <= sqrt(gain (J^T J)^-1_ii)) and chi^2 within gain_tol of its minimum, far below what
+a likelihood-ratio test or AIC resolves: the fit stops there instead of letting the trust
+region shrink on the adaptive time steps' noise in chi^2.
+
+Time grids (``grid_span``): an evaluation within ``grid_span`` in theta (a relative change of the
+values: 0.05 is 5 %) of the point whose adaptive run made the forward model's current grids
+replays those grids instead of adapting new ones.  Near an optimum the optimiser's steps are
+small, and adaptive grids that differ from point to point put step-control noise into chi^2
+(jumps far above the gain of a step, on which the trust region shrinks for many evaluations);
+replayed grids make chi^2 smooth there.  A grid adapted for values within 5 % solves the
+point's run with local errors within about 5 % of those the step control would accept at rtol
+(the errors scale with the solution's time derivatives).  Far from the optimum every
+evaluation adapts, as without it.  A parameter set where the solver fails gives
 non-finite residuals (the optimiser then shrinks its step) and is counted and noted.
 """
 from __future__ import annotations
 
 import math
 import warnings
+from collections import OrderedDict
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,6 +52,38 @@ from ngcart.loop.sensitivity import fd_jacobian, sensitivities
 def fmt_values(values: dict) -> str:
     """``E=0.5, k0=0.02``: parameter values as the fit's messages print them."""
     return ", ".join(f"{k}={v:.5g}" for k, v in values.items())
+
+
+#: evaluated points an objective keeps (module doc)
+POINTS = 6
+#: the loop's stopping gain: chi^2 within 0.01 of its minimum, every parameter within 0.1 (unscaled)
+#: standard errors of the linearised optimum (module doc) ...
+GAIN_TOL = 0.01
+#: ... and the span in theta (relative change of the values) within which its fits replay a grid
+GRID_SPAN = 0.05
+
+
+@dataclass(eq=False)
+class Evaluation:
+    """One evaluation of a forward model, to seed a fit (module doc): ``values`` (all
+    parameters), per run the ``prediction`` and the ``jacobian`` d prediction / d value of the
+    parameters ``names`` (columns), and the adaptive time ``grids`` of the runs."""
+
+    values: dict
+    names: tuple
+    prediction: list
+    jacobian: list
+    grids: list
+
+
+def gauss_newton_gain(J, r, free) -> float:
+    """The chi^2 drop ||J s||^2 predicted by the Gauss-Newton step s = -J^+ r over the columns
+    ``free`` (a boolean mask: the parameters not held at a bound)."""
+    if not np.any(free):
+        return 0.0
+    Jf = J[:, free]
+    step = np.linalg.lstsq(Jf, -r, rcond=None)[0]
+    return float(np.sum((Jf @ step) ** 2))
 
 
 class ExactJacobian:
@@ -75,10 +131,11 @@ class Objective:
     space: the free parameters' :class:`ngcart.loop.sensitivity.Space`; fixed: the other values;
     sigma: the noise of the observable; tangent: tangent-linear Jacobians (else finite
     differences); update: the Jacobian strategy (default :class:`ExactJacobian`); note:
-    callable(str) for messages a fit keeps; log: callable(str) for the line per evaluation."""
+    callable(str) for messages a fit keeps; log: callable(str) for the line per evaluation;
+    grid_span: see the module doc."""
 
     def __init__(self, fm, space, fixed: dict, measured, sigma: float, *, tangent: bool,
-                 update: ExactJacobian | None = None, note=None, log=None):
+                 update: ExactJacobian | None = None, note=None, log=None, grid_span: float | None = None):
         self.fm, self.space, self.fixed = fm, space, dict(fixed)
         self.sigma, self.tangent = sigma, tangent
         self.update = update if update is not None else ExactJacobian()
@@ -93,6 +150,12 @@ class Objective:
         self.best = (math.inf, None)      # (chi2, theta) of the best point evaluated
         self.error = None            # the last solver failure, one line
         self.unphysical = None       # the validity warning of the last evaluation, or None
+        self._points = OrderedDict()   # theta bytes -> (prediction, r, Jacobian, grids, grid origin, unphysical)
+        self.reused = 0              # evaluations read back from the kept points
+        self.gain = None             # the last Gauss-Newton gain computed (converged)
+        self.grid_span = grid_span   # module doc (None: every evaluation adapts its grids)
+        self.grid_at = None          # theta of the adaptive run that made fm.grids
+        self.replayed = 0            # evaluations that replayed a grid
 
     # -- what a fit reads -----------------------------------------------------------------------
     def values(self, theta) -> dict:
@@ -106,7 +169,9 @@ class Objective:
     def summary(self) -> str:
         """``7 evaluations, 3 exact and 6 Broyden Jacobians, 0 solver failures``."""
         return (f"{self.nfev} evaluations, {self.njev - self.broyden_updates} exact and "
-                f"{self.broyden_updates} Broyden Jacobians, {self.failures} solver failures")
+                f"{self.broyden_updates} Broyden Jacobians, {self.failures} solver failures"
+                + (f", {self.reused} read back" if self.reused else "")
+                + (f", {self.replayed} on replayed grids" if self.replayed else ""))
 
     def note(self, msg: str) -> None:
         if self._note:
@@ -117,42 +182,119 @@ class Objective:
         """r(theta); non-finite where the solver fails."""
         if self.theta is not None and np.array_equal(self.theta, theta):
             return self.r              # e.g. scipy's first call at the start we evaluated
+        if theta.tobytes() in self._points:
+            self._restore(theta)
+            return self.r.copy()
         self.nfev += 1
+        adapt = not self._near_grid(theta)
         try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", UnphysicalStateWarning)
-                if self.tangent:          # prediction and Jacobian in one run
-                    pred, jac, _ = sensitivities(self.fm, self.values(theta), self.space,
-                                                 method="tangent", adapt=True)
-                    self._jac = {theta.tobytes(): np.vstack(jac) / self.sigma}
-                else:
-                    pred = self.fm.predict(self.values(theta), adapt=True)
-            unphysical = [str(w.message) for w in caught
-                          if issubclass(w.category, UnphysicalStateWarning)]
-            for w in caught:
-                if not issubclass(w.category, UnphysicalStateWarning):
-                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-            if unphysical and not self.unphysical_count:
-                self.note(f"at {fmt_values(self.space.values(theta))} the solution leaves the model's "
-                          f"validity: {unphysical[0]} (reported once per fit; see the warning if the "
-                          "optimum does too)")
-            self.unphysical_count += bool(unphysical)
-            self.unphysical = unphysical[0] if unphysical else None
+            try:
+                pred = self._solve(theta, adapt)
+            except (SolverError, InputError):
+                if adapt:
+                    raise
+                adapt = True              # a replayed grid has no step control: adapt instead
+                pred = self._solve(theta, adapt)
         except (SolverError, InputError) as e:
             self.failures += 1
-            self.theta, self.error = None, " ".join(str(e).split())
+            self.theta, self.error, self.grid_at = None, " ".join(str(e).split()), None
             self.note(f"solver failed at {fmt_values(self.space.values(theta))}: {e} -> stepping back "
                       "(non-finite residual, the optimiser shrinks its step)")
             return np.full(self.n, np.nan)
         self.theta, self.prediction = theta.copy(), pred
+        if adapt:
+            self.grid_at = theta.copy()
+        else:
+            self.replayed += 1
         self.r = (np.concatenate(pred) - self.y) / self.sigma
         chi2_now = float(self.r @ self.r)
         if np.isfinite(chi2_now) and chi2_now < self.best[0]:
             self.best = (chi2_now, theta.copy())
+        self._keep(theta, self._jac.get(theta.tobytes()) if self.tangent else None)
         if self._log:                      # progress only (not kept in FitResult.log)
             self._log(f"evaluation {self.nfev}: {fmt_values(self.space.values(theta))}, "
                       f"rms/noise = {math.sqrt(np.mean(self.r ** 2)):.3f}")
         return self.r.copy()
+
+    def _solve(self, theta, adapt: bool) -> list:
+        """The prediction per run at ``theta`` (and, tangent-linear, the Jacobian it caches),
+        with the validity warnings noted once per fit."""
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UnphysicalStateWarning)
+            if self.tangent:          # prediction and Jacobian in one run
+                pred, jac, _ = sensitivities(self.fm, self.values(theta), self.space,
+                                             method="tangent", adapt=adapt)
+                self._jac = {theta.tobytes(): np.vstack(jac) / self.sigma}
+            else:
+                pred = self.fm.predict(self.values(theta), adapt=adapt)
+        unphysical = [str(w.message) for w in caught
+                      if issubclass(w.category, UnphysicalStateWarning)]
+        for w in caught:
+            if not issubclass(w.category, UnphysicalStateWarning):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        if unphysical and not self.unphysical_count:
+            self.note(f"at {fmt_values(self.space.values(theta))} the solution leaves the model's "
+                      f"validity: {unphysical[0]} (reported once per fit; see the warning if the "
+                      "optimum does too)")
+        self.unphysical_count += bool(unphysical)
+        self.unphysical = unphysical[0] if unphysical else None
+        return pred
+
+    # -- kept points and grids ---------------------------------------------------------------------
+    def _near_grid(self, theta) -> bool:
+        """True when ``theta`` lies within grid_span of the point that made the current grids."""
+        return (self.grid_span is not None and self.grid_at is not None
+                and all(g is not None for g in self.fm.grids)
+                and float(np.max(np.abs(theta - self.grid_at))) <= self.grid_span)
+
+    def _keep(self, theta, J) -> None:
+        """Keep the point just evaluated (module doc)."""
+        grids = [None if g is None else np.array(g, copy=True) for g in self.fm.grids]
+        self._points[theta.tobytes()] = (self.prediction, self.r, J, grids, self.grid_at, self.unphysical)
+        self._points.move_to_end(theta.tobytes())
+        while len(self._points) > POINTS:
+            self._points.popitem(last=False)
+
+    def _restore(self, theta) -> None:
+        """Make the kept point ``theta`` the current one (its grids the forward model's)."""
+        key = theta.tobytes()
+        pred, r, J, grids, self.grid_at, unphysical = self._points[key]
+        self._points.move_to_end(key)
+        self.reused += 1
+        self.theta, self.prediction, self.r, self.unphysical = theta.copy(), pred, r, unphysical
+        if J is not None:
+            self._jac = {key: J}
+        self.fm.grids = [None if g is None else g.copy() for g in grids]
+
+    def seed(self, ev: Evaluation, theta) -> bool:
+        """Keep the evaluation ``ev`` as the point ``theta`` (whose values are ``ev.values`` to
+        round-off); only when it has every free parameter's Jacobian column and these runs.
+        Returns whether it was kept."""
+        if not set(self.space.names) <= set(ev.names) or len(ev.prediction) != len(self.fm.grids):
+            return False
+        cols = [ev.names.index(n) for n in self.space.names]
+        dv = self.space.dvalue_dtheta(self.values(theta))
+        J = np.vstack([j[:, cols] for j in ev.jacobian]) * dv / self.sigma if self.tangent else None
+        pred = [np.asarray(p, float) for p in ev.prediction]
+        r = (np.concatenate(pred) - self.y) / self.sigma
+        if r.size != self.n:
+            return False
+        grids = [None if g is None else np.array(g, copy=True) for g in ev.grids]
+        self._points[theta.tobytes()] = (pred, r, J, grids, np.array(theta, float), None)
+        return True
+
+    def converged(self, theta, lo, hi, gain_tol: float) -> bool:
+        """True when the Gauss-Newton step at ``theta`` (an evaluated point with its exact
+        Jacobian) predicts a chi^2 drop below ``gain_tol`` (module doc); parameters at a bound
+        are held there.  Only with tangent-linear Jacobians (exact at every evaluation)."""
+        key = theta.tobytes()
+        if not self.tangent or key not in self._points or self._points[key][2] is None:
+            return False
+        _, r, J = self._points[key][:3]
+        span = np.maximum(np.abs(hi - lo), 1.0)
+        free = ~((theta <= lo + 1e-10 * span) | (theta >= hi - 1e-10 * span))
+        self.gain = gauss_newton_gain(J, r, free)
+        return self.gain < gain_tol
 
     def jacobian(self, theta, *_):
         """dr/dtheta at ``theta``: cached, proposed by the update strategy, or computed."""
@@ -186,8 +328,10 @@ class Objective:
             return self.update.jac
         J = np.vstack(jac) / self.sigma
         self._jac = {key: J}
+        if key in self._points:
+            self._points[key] = self._points[key][:2] + (J,) + self._points[key][3:]
         self.update.remember(theta, r_now, J)
         return J
 
 
-__all__ = ["Broyden", "ExactJacobian", "Objective", "fmt_values"]
+__all__ = ["GAIN_TOL", "GRID_SPAN", "Broyden", "Evaluation", "ExactJacobian", "Objective", "fmt_values", "gauss_newton_gain"]

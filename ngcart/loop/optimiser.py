@@ -1,0 +1,98 @@
+"""scipy's least squares on a fit's :class:`ngcart.loop.objective.Objective`: the start (the best
+of several), the minimisation (trust-region reflective; a Broyden Jacobian's optimum checked with
+the exact one; the Gauss-Newton stop of ``gain_tol``) and the end point (evaluated again, or the
+best point evaluated where the solver fails at it)."""
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ngcart.io.errors import SolverError
+from ngcart.loop.objective import Objective, fmt_values
+
+
+def start_point(obj: Objective, values: dict, alternatives, lo, hi):
+    """theta of the start: ``values`` or the best of the ``alternatives`` (dicts updating them),
+    evaluated last so that the objective's cache and the grids belong to it."""
+    space = obj.space
+    theta0 = np.clip(space.theta(values), lo, hi)
+    r0 = obj.residuals(theta0)
+    for alt in alternatives:
+        th = np.clip(space.theta(dict(values, **alt)), lo, hi)
+        r1 = obj.residuals(th)
+        if np.all(np.isfinite(r1)) and (not np.all(np.isfinite(r0)) or r1 @ r1 < r0 @ r0):
+            theta0, r0 = th, r1
+    if not np.all(np.isfinite(r0)):
+        raise SolverError("the solver fails at the starting parameters "
+                          f"({fmt_values(space.values(theta0))}): "
+                          + (obj.error if obj.error is not None else "non-finite residuals"),
+                          fix="give start values closer to the data in the model file, a smaller "
+                              "load, or an effect that keeps the state valid (see the message)")
+    obj.residuals(theta0)
+    obj.note(f"start: {fmt_values(space.values(theta0))}, rms/noise = {math.sqrt(np.mean(r0 ** 2)):.3f}")
+    return theta0
+
+
+def minimise(obj: Objective, theta0, opts: dict, gain_tol: float | None = None):
+    """scipy's least_squares on the objective from ``theta0``.  A Broyden Jacobian is approximate:
+    the optimum is checked with the exact one, and the fit finishes with exact Jacobians if a
+    Gauss-Newton step would still lower chi^2 noticeably (more than max(0.1, 10 ftol chi^2)).
+    ``gain_tol``: stop at a point whose Gauss-Newton gain is below it (Objective.converged)."""
+    if gain_tol:
+        lo, hi = opts["bounds"]
+        if obj.converged(theta0, lo, hi, gain_tol):
+            return _converged(obj, theta0, gain_tol)
+
+        def halt(intermediate_result):
+            if obj.converged(intermediate_result.x, lo, hi, gain_tol):
+                raise StopIteration
+        sol = _least_squares(obj.residuals, theta0, obj.jacobian, dict(opts, callback=halt))
+        if sol.status == -2:
+            return _converged(obj, sol.x, gain_tol, sol.active_mask)
+        return sol
+    sol = _least_squares(obj.residuals, theta0, obj.jacobian, opts)
+    if obj.update.approximate:
+        r1 = obj.residuals(sol.x)
+        J1 = obj.exact_jacobian(sol.x)
+        step = np.linalg.lstsq(J1, -r1, rcond=None)[0]
+        gain = float(r1 @ r1 - np.sum((r1 + J1 @ step) ** 2))
+        if gain > max(0.1, 10 * opts["ftol"] * float(r1 @ r1)):
+            obj.note(f"Broyden Jacobian: a Gauss-Newton step with the exact one still gains {gain:.3g} "
+                     "in chi2; continuing with exact Jacobians")
+            sol = _least_squares(obj.residuals, sol.x, obj.exact_jacobian, opts)
+    return sol
+
+
+def _converged(obj: Objective, theta, gain_tol: float, active=None):
+    """The optimiser's result at ``theta``, where the Gauss-Newton gain is below ``gain_tol``."""
+    return SimpleNamespace(x=np.array(theta, float), success=True, status=4, active_mask=(
+        np.zeros(len(theta), int) if active is None else active),
+        message=f"the Gauss-Newton step predicts a chi^2 drop of {obj.gain:.2g} < {gain_tol:g}")
+
+
+def _least_squares(residuals, theta, jac, opts: dict):
+    """scipy's trust-region reflective least squares (non-finite residuals shrink its step)."""
+    with np.errstate(all="ignore"):
+        return least_squares(residuals, theta, jac=jac, method="trf", x_scale=1.0, gtol=1e-10, **opts)
+
+
+def end_point(obj: Objective, theta, success: bool, message: str):
+    """(theta, r, success, message) at the optimiser's end point, evaluated again (the last
+    evaluation may be a rejected trial), or at the best point evaluated if the solver fails there."""
+    r = obj.residuals(theta).copy()
+    if not np.all(np.isfinite(r)) and obj.best[1] is not None:
+        obj.note(f"the solver fails at the optimiser's end point {fmt_values(obj.space.values(theta))}; "
+                 "reporting the best point evaluated instead (NOT converged)")
+        theta, success = obj.best[1], False
+        message = "ended at the best evaluated point: the solver failed at the optimiser's end point"
+        r = obj.residuals(theta).copy()
+    if not np.all(np.isfinite(r)):
+        raise SolverError("the solver fails at the fitted parameters "
+                          + fmt_values(obj.space.values(theta)))
+    return theta, r, success, message
+
+
+__all__ = ["end_point", "minimise", "start_point"]

@@ -33,3 +33,19 @@ def test_multilevel_fit_reaches_the_direct_fit_with_fewer_fine_evaluations(case_
     assert f.nfev < direct.nfev
     assert ml.agree == all(g <= ml.tolerance for g in ml.gap_over_stderr.values())
     assert f.chi2 == pytest.approx(direct.chi2, rel=1e-4)
+
+
+def test_a_two_level_refit_reaches_the_direct_refit_with_its_noise_and_fewer_fine_evaluations(case_and_data):
+    """two_level_refit (improve's refits with a coarse bank): the answer is the fine refit's own."""
+    from ngcart.loop.multilevel import two_level_refit
+    case, data = case_and_data
+    spec = base_spec(case)
+    first = fit(data, spec, bank=ForwardBank(data, FINE, rtol=FINE_RTOL), noise=0.004)
+    direct = first.refit_spec(spec)
+    ml = two_level_refit(first, spec, coarse=ForwardBank(data, MeshOptions(order=1, layers=2), rtol=5e-3),
+                         alternatives=[{"E": 0.6}])
+    f = ml.fine
+    assert f.noise == 0.004 and ml.coarse.noise == 0.004 and f.bank is first.bank
+    for n in ("E", "k0"):
+        assert abs(f.values[n] - direct.values[n]) < 0.05 * direct.stderr[n]
+    assert f.nfev < direct.nfev and f.chi2 == pytest.approx(direct.chi2, rel=1e-4)

@@ -32,8 +32,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ngcart.loop.forward import solve_ahead
 from ngcart.loop.meshcheck import Refinement
-from ngcart.loop.moves import fit_records, moves_for, score
+from ngcart.loop.moves import fit_records, moves_for, replayed_solves, score
 from ngcart.loop.phases import EARLY_END, LATE_END, PHASES, phase_labels
 from ngcart.loop.serial import lag1
 from ngcart.loop.stats import format_p, whiteness
@@ -200,8 +201,16 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = F
             log(m)
 
     records = fit_records(fit)          # the fit's states, replayed by every score test
-    cands = [score(fit, m, check_null=check_null, log=note, records=records)
-             for m in moves_for(fit, candidates)]
+    moves = moves_for(fit, candidates)
+    ahead = []
+    ex = fit.bank.executor if fit.bank is not None else None
+    if ex is not None and ex.workers > 1 and not check_null:
+        # the moves' perturbed runs as one batch of tasks (the same solves, the workers kept busy)
+        ahead = replayed_solves(fit, moves)
+        solve_ahead(ahead)
+    cands = [score(fit, m, check_null=check_null, log=note, records=records) for m in moves]
+    for fm, _ in ahead:
+        fm.drop_ahead()
     cands.sort(key=lambda c: (c.rank_key, -c.statistic, c.name))
     for i, c in enumerate(cands):
         c.rank = i + 1

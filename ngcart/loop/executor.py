@@ -27,8 +27,10 @@ from collections import OrderedDict
 
 from ngcart.io.errors import InputError
 
-#: entries a worker keeps in its cache (a forward model each; oldest dropped first)
-CACHE_SIZE = 8
+#: entries a worker keeps in its cache (a forward model each; oldest dropped first): a loop's
+#: second diagnosis alone solves the fitted structure and each moved one (eight with fibrils in
+#: indentation), besides the base model, the finer mesh check's and a coarse level's models
+CACHE_SIZE = 24
 _CACHE: OrderedDict = OrderedDict()
 
 _SINGLE_THREAD = {"MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}

@@ -61,6 +61,7 @@ class ForwardModel:
         self.trajectories = [None] * len(experiment.runs)
         self.evaluations = 0
         self._tangents: dict = {}        # name set -> TangentLinear (forms built once)
+        self._ahead: dict = {}           # solves done ahead (solve_ahead): key -> per-run results or error
         self.remote = None if executor is None or executor.workers < 2 or len(experiment.runs) < 2 \
             else RemoteRuns(executor, (experiment, model.kinematics, tuple(model.effect_names),
                                        dict(model.options or {}), options, rtol, newton_tol, jit),
@@ -90,6 +91,7 @@ class ForwardModel:
         view.trajectories = [None] * len(indices)
         view.evaluations = 0
         view._tangents = self._tangents
+        view._ahead = {}
         view.remote = None if self.remote is None else self.remote.subset(indices)
         view.journal = self.journal
         return view
@@ -209,6 +211,13 @@ class ForwardModel:
         the solves it holds are read back instead (ngcart.loop.journal)."""
         grids = [None if (adapt or g is None) else g for g in self.grids]
         n = len(self.experiment.runs)
+        if self._ahead and names is None and all(g is not None for g in grids):
+            done = self._ahead.pop(self._ahead_key(), None)
+            if isinstance(done, Exception):
+                raise done
+            if done is not None:
+                self.trajectories = [traj for traj, _, _ in done]
+                return done
         out = [None] * n
         keys = [None] * n
         if self.journal is not None:
@@ -232,6 +241,15 @@ class ForwardModel:
                 self.grids[i] = traj.time
             self.trajectories[i] = traj
         return out
+
+    def drop_ahead(self) -> None:
+        """Forget the solves done ahead that were not read back."""
+        self._ahead.clear()
+
+    def _ahead_key(self) -> tuple:
+        """What a replayed solve depends on here: the model's values and the grids."""
+        return (tuple(sorted(self.model.values.items())),
+                tuple(hash(np.asarray(g).tobytes()) for g in self.grids))
 
     def _setup(self) -> str:
         """What every solve depends on besides its run and values (the journal's key)."""
@@ -313,6 +331,46 @@ class ForwardModel:
                 jac[i][:, j] = c
         self.model.set(**values)
         return base, jac
+
+
+def solve_ahead(requests) -> int:
+    """Solve the replayed runs of every (forward model, values) of ``requests`` -- each on its
+    model's current grids -- as one batch of executor tasks, kept for :meth:`ForwardModel.predict`
+    ``(values, adapt=False)`` to read back (a solve that failed raises its error there).  Runs of
+    different requests fill the workers together, where solving each request on its own would
+    wait for its longest run.  Only forward models whose runs are solved remotely, all on one
+    executor; returns the number of requests solved ahead.  The results are the solves' own
+    (tasks are pure functions of their items): identical to solving each request when asked."""
+    todo, tasks = [], []
+    for fm, values in requests:
+        if fm.remote is None or any(g is None for g in fm.grids) or fm.journal is not None:
+            continue
+        if todo and fm.remote.executor is not todo[0][0].remote.executor:
+            continue
+        old = dict(fm.model.values)
+        fm.model.set(**values)
+        full = dict(fm.model.values)
+        key = fm._ahead_key()
+        fm.model.set(**old)
+        if key in fm._ahead:
+            continue
+        first = len(tasks)
+        tasks += [(fm.remote.token, fm.remote.recipe, fm.remote.indices[k], full, fm.grids[k], None)
+                  for k in range(len(fm.remote.indices))]
+        todo.append((fm, key, first))
+    if not todo:
+        return 0
+    results = [None] * len(tasks)
+    # the longest runs first (RemoteRuns' cost: steps last time)
+    order = sorted(range(len(tasks)), key=lambda t: -len(tasks[t][4]))
+    executor = todo[0][0].remote.executor
+    for i, res, err in executor.as_completed(solve_remote_run, [tasks[t] for t in order]):
+        results[order[i]] = err if err is not None else res
+    for fm, key, first in todo:
+        runs = results[first:first + len(fm.remote.indices)]
+        err = next((r for r in runs if isinstance(r, BaseException)), None)
+        fm._ahead[key] = err if err is not None else runs
+    return len(todo)
 
 
 class RemoteRuns:

@@ -43,6 +43,7 @@ from ngcart.loop.fitting import fit as _fit
 from ngcart.loop.gate import check as gate_check
 from ngcart.loop.meshcheck import Refinement
 from ngcart.loop.moves import free_after
+from ngcart.loop.multilevel import multilevel_fit, two_level_refit
 from ngcart.loop.objective import GAIN_TOL, GRID_SPAN
 from ngcart.loop.stages import FAR, VERDICTS, Improvement, Stage, Trial
 from ngcart.physics.modelfile import ModelSpec
@@ -78,9 +79,10 @@ def held_out_caveat(held_out) -> str | None:
             "tissue's, so read the parameters as describing these runs, not as extrapolating beyond them")
 
 
-def _refit(cur, cand, fit_kw) -> Trial:
-    """Refit ``cur`` after the scored move ``cand``, from its linearised start values (and from
-    the competitive points of its nuisance scan, keeping the lowest chi^2)."""
+def _refit(cur, cand, refit) -> Trial:
+    """Refit ``cur`` after the scored move ``cand`` (``refit(fit, spec, alternatives)``:
+    :meth:`_Loop.refit`), from its linearised start values (and from the competitive points of
+    its nuisance scan, keeping the lowest chi^2)."""
     move = cand.move
     free = free_after(cur, move)
     best, errors = None, []
@@ -88,7 +90,7 @@ def _refit(cur, cand, fit_kw) -> Trial:
         starts = c.start_values()
         spec = ModelSpec(cur.kinematics, move.effects, starts[0], free, options=move.options)
         try:
-            f = cur.refit_spec(spec, alternatives=starts[1:], **fit_kw)
+            f = refit(cur, spec, starts[1:])
         except SolverError as e:
             errors.append(str(e))
             continue
@@ -118,9 +120,11 @@ RESTART_GAIN = 10.0
 class _Loop:
     """The state one run of :func:`improve` shares between its steps (options, log, held-out)."""
 
-    def __init__(self, *, candidates, alpha, max_tries, cross_validate, fit_kw, log, refine=True):
+    def __init__(self, *, candidates, alpha, max_tries, cross_validate, fit_kw, log, refine=True,
+                 coarse=None):
         self.candidates, self.alpha, self.max_tries = candidates, alpha, max_tries
         self.cross_validate, self.fit_kw, self.log = cross_validate, fit_kw, log
+        self.coarse = coarse                # a coarser ForwardBank: refits go through it first
         self.refinement = Refinement() if refine else False    # the finer models, shared by the stages
         self.messages = []
 
@@ -135,6 +139,15 @@ class _Loop:
             self.note(next((m for m in d.log if m.startswith("mesh check")), "mesh check: "
                            + str(d.mesh.error or d.mesh.skipped)))
         return d
+
+    def refit(self, fit, spec, alternatives=()):
+        """``spec`` fitted to ``fit``'s data: directly, or first on the coarse bank
+        (:func:`ngcart.loop.multilevel.two_level_refit`, the agreement noted)."""
+        if self.coarse is None:
+            return fit.refit_spec(spec, alternatives=alternatives, **self.fit_kw)
+        ml = two_level_refit(fit, spec, coarse=self.coarse, alternatives=alternatives, **self.fit_kw)
+        self.note(f"  {ml.summary()}")
+        return ml.fine
 
     def held_out(self, fit):
         stop = {k: self.fit_kw[k] for k in ("gain_tol", "grid_span") if k in self.fit_kw}
@@ -178,7 +191,7 @@ class _Loop:
                 continue
             self.note(f"refit: {cand.name} (score p = {cand.p_value:.2g}, predicted rms/noise "
                       f"{cand.predicted_rms_over_noise:.3f}, free {', '.join(free_new)})")
-            t = _refit(cur.fit, cand, self.fit_kw)
+            t = _refit(cur.fit, cand, self.refit)
             trials.append(t)
             if t.fit is None:
                 self.note(f"  {cand.name}: the refit failed ({t.error})")
@@ -220,7 +233,7 @@ class _Loop:
                 spec = fit.spec()
                 spec.parameters[name] = v
                 try:
-                    f = fit.refit_spec(spec, **self.fit_kw)
+                    f = self.refit(fit, spec)
                 except SolverError as e:
                     self.note(f"  restart from {name} = {v:g}: the refit failed ({e})")
                     continue
@@ -258,18 +271,25 @@ class _Loop:
 def improve(experiment, model=None, *, fitted=None, free=None, options=None, bank=None,
             candidates=None, alpha: float = ALPHA, far: float = FAR, max_stages: int = 4,
             max_tries: int = 3, cross_validate: bool = True, fit_kw: dict | None = None,
-            log=None, refine: bool = True) -> Improvement:
+            log=None, refine: bool = True, coarse=None) -> Improvement:
     """Run the loop (see the module doc); ``fitted`` skips the first fit; ``candidates``: the
     effects that may be added (default: every registered effect); ``cross_validate``: the
     gate's leave-one-run-out check (with two or more runs); ``refine``: the diagnoses' mesh
-    check of a significant move (:mod:`ngcart.loop.meshcheck`)."""
+    check of a significant move (:mod:`ngcart.loop.meshcheck`); ``coarse``: a ForwardBank of a
+    coarser resolution (needs ``bank``): the first fit, every refit and restart walk to near
+    their optimum there and finish on ``bank`` (:mod:`ngcart.loop.multilevel`; every statistic
+    is the fine fit's)."""
     t0 = time.perf_counter()
     fit_kw = dict(fit_kw or {})
     fit_kw.setdefault("log", log)        # the fits report their evaluations to the caller's log
     fit_kw.setdefault("gain_tol", GAIN_TOL)       # stop within 0.1 stderr of each optimum
     fit_kw.setdefault("grid_span", GRID_SPAN)     # replay grids near an optimum
     loop = _Loop(candidates=candidates, alpha=alpha, max_tries=max_tries,
-                 cross_validate=cross_validate, fit_kw=fit_kw, log=log, refine=refine)
+                 cross_validate=cross_validate, fit_kw=fit_kw, log=log, refine=refine, coarse=coarse)
+    if fitted is None and coarse is not None:
+        ml = multilevel_fit(experiment, model, free, coarse=coarse, bank=bank, **fit_kw)
+        loop.note(ml.summary())
+        fitted = ml.fine
     first = fitted or _fit(experiment, model, free, options=options, bank=bank, **fit_kw)
     dx = loop.diagnose(first)
     stages = [Stage(first, dx)]

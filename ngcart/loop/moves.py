@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ngcart.io.errors import SolverError
-from ngcart.loop.sensitivity import Space, fd_jacobian
+from ngcart.loop.sensitivity import Space, fd_jacobian, fd_points
 from ngcart.loop.serial import inflation, lag1_runs
 from ngcart.loop.stats import log10_p, project_out, score_p_value, score_test
 from ngcart.physics.effects import REGISTRY, make_effect
@@ -382,6 +382,35 @@ def fit_records(fit):
             cache.append(fit.forward().record(fit.values))
         return cache[0]
     return get
+
+
+def replayed_solves(fit, moves) -> list[tuple]:
+    """(forward model, values) of every perturbed run the score tests of ``moves`` solve on the
+    fit's grids (finite differences, second-order columns, blends; not the columns replayed from
+    the fit's states): what a diagnosis solves ahead in one batch
+    (:func:`ngcart.loop.forward.solve_ahead`).  Mirrors :func:`_score_at` without check_null."""
+    out = []
+    fitted = fit.bank.get(fit.kinematics, fit.effects, fit.options)
+    for move in moves:
+        if not move.tested:
+            continue
+        params = catalog(move.effects, move.options)
+        name, scan = _scanned(move, params) if not move.blend else (None, ())
+        fm = fit.forward(move.effects, move.options)
+        for start in ([dict(move.start, **{name: v}) for v in scan] or [dict(move.start)]):
+            if move.blend:
+                out.append((fm, start))
+                continue
+            values = dict(fm.model.values, **start)
+            linear = [n for n in move.tested if params[n].null_order != 2]
+            if not (linear and fm.replay_supported(fitted)):
+                out += [(fm, v) for v in fd_points(values, Space(move.tested, params, values, linear=True))]
+            for n in move.tested:
+                if params[n].null_order == 2:
+                    h = QUADRATIC_STEP * (abs(params[n].default) or 1.0)
+                    h = -h if start[n] + h > params[n].bounds[1] else h
+                    out.append((fm, dict(start, **{n: start[n] + h})))
+    return out
 
 
 def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=None) -> Candidate:

@@ -10,6 +10,8 @@ within ``tolerance`` standard errors (of the fine fit) of the fine one in every 
 :class:`Multilevel` holds both fits, the gaps and the verdict.  A large
 disagreement means the coarse discretisation is not in the asymptotic range for this data, so
 the warm start bought nothing but the fine answer is still the fine fit's own.
+:func:`two_level_refit` does the same for a refit of a fitted model (the loop's moves and
+restarts: ``improve(coarse=...)``), the start values and alternatives tried on the coarse level.
 """
 from __future__ import annotations
 
@@ -43,6 +45,22 @@ def multilevel_fit(experiment, model, free=None, *, coarse, bank, tolerance: flo
     t0 = time.perf_counter()
     c = fit(experiment, model, free, bank=coarse, **dict(kw, **(coarse_kw or {})))
     f = c.refit_spec(c.spec(), bank=bank, **kw)      # the same noise (it does not depend on the mesh)
+    return _agreement(f, c, tolerance, t0)
+
+
+def two_level_refit(fitted: FitResult, spec, *, coarse, alternatives=(), tolerance: float = 1.0,
+                    **kw) -> Multilevel:
+    """Refit ``spec`` to ``fitted``'s data with its noise: on the bank ``coarse`` from the spec's
+    values (and ``alternatives``, the best start kept), then on ``fitted``'s bank from the coarse
+    optimum.  A :class:`Multilevel` whose fine fit is the refit."""
+    t0 = time.perf_counter()
+    c = fitted.refit_spec(spec, alternatives=alternatives, bank=coarse, **kw)
+    f = c.refit_spec(c.spec(), bank=fitted.bank, **kw)
+    return _agreement(f, c, tolerance, t0)
+
+
+def _agreement(f: FitResult, c: FitResult, tolerance: float, t0: float) -> Multilevel:
+    """The :class:`Multilevel` of the fine fit ``f`` and the coarse fit ``c``."""
     gaps = {}
     for n in f.free:
         sd = f.stderr.get(n)
@@ -51,4 +69,4 @@ def multilevel_fit(experiment, model, free=None, *, coarse, bank, tolerance: flo
     return Multilevel(f, c, gaps, agree, tolerance, time.perf_counter() - t0)
 
 
-__all__ = ["multilevel_fit", "Multilevel"]
+__all__ = ["Multilevel", "multilevel_fit", "two_level_refit"]

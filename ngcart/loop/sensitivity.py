@@ -167,7 +167,7 @@ def fd_jacobian(fm: ForwardModel, values: dict, space: Space, *, base=None, rel_
     lo, hi = space.bounds()
     for j, name in enumerate(space.names):
         h = rel_step
-        signs = (1, -1) if theta0[j] + h <= hi[j] else (-1,)
+        signs = _signs(theta0[j], h, hi[j])
 
         def at(s):
             th = theta0.copy()
@@ -196,6 +196,25 @@ def fd_jacobian(fm: ForwardModel, values: dict, space: Space, *, base=None, rel_
     fm.model.set(**values)
     return base, jac
 
+
+
+def _signs(theta, h, hi) -> tuple:
+    """The sides of a forward difference at ``theta``, first choice first: backwards at the
+    upper bound."""
+    return (1, -1) if theta + h <= hi else (-1,)
+
+
+def fd_points(values: dict, space: Space, *, rel_step: float = 1e-6) -> list[dict]:
+    """The values of the perturbed runs :func:`fd_jacobian` solves first (forward differences,
+    one per parameter; what a diagnosis may solve ahead, :func:`ngcart.loop.forward.solve_ahead`)."""
+    theta0 = space.theta(values)
+    _, hi = space.bounds()
+    out = []
+    for j in range(len(space.names)):
+        th = theta0.copy()
+        th[j] += _signs(theta0[j], rel_step, hi[j])[0] * rel_step
+        out.append(dict(values, **space.values(th)))
+    return out
 
 
 def sensitivities(fm: ForwardModel, values: dict, space: Space, *, method: str = "auto",

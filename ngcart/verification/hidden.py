@@ -73,6 +73,8 @@ class HiddenCase:
     description: str = ""             # the truth in words (tables)
     correlation: float = 0.0          # AR(1) correlation of the noise between samples (synth.noise_samples)
     drift: float = 0.0                # linear baseline drift of the force over each run (N at its end)
+    coarse: MeshOptions | None = None  # a coarser level: the loop's fits start there (improve(coarse=))
+    coarse_rtol: float = 3e-3         # ... and its time tolerance
 
     @property
     def expected(self) -> tuple:
@@ -162,13 +164,16 @@ def indentation_available() -> bool:
 #: Its data are made at rtol 1e-4 (the fibril runs reject a fifth of their steps; with data at
 #: 1e-5 the case had not finished its first stage after 2 h): the data's time error is still
 #: 10x below the fits' (rtol 1e-3).  Its fits use machine-code integrands (a refit with fibrils
-#: took 45 min interpreted; the compiler costs about 40 s per model structure).
+#: took 45 min interpreted; the compiler costs about 40 s per model structure).  The fibril
+#: case's fits walk to near their optimum on a coarse level (h 0.5 mm, rtol 3e-3: a third of
+#: the cost of an evaluation) and finish on the case's resolution (ngcart.loop.multilevel).
 INDENTATION = indentation_experiment(hold=30.0)
 INDENTATION_WITHDRAW = indentation_experiment(hold=30.0, unload=True)
 INDENTATION_CASES = {c.name: c for c in (
     HiddenCase("fibrils (indentation, 3 speeds)", INDENTATION_WITHDRAW, ("fibrils",),
                dict(E=0.5, k0=0.02, K=3.5), dict(E=0.4, k0=0.03), noise=0.002,
-               options=MeshOptions(order=1, maxh=0.25), data_rtol=1e-4, jit=True),
+               options=MeshOptions(order=1, maxh=0.25), data_rtol=1e-4, jit=True,
+               coarse=MeshOptions(order=1, maxh=0.5)),
     HiddenCase("strain_permeability (indentation, 3 speeds)", INDENTATION,
                ("strain_permeability",), dict(E=0.5, k0=0.02, M=10.0), dict(E=0.4, k0=0.03),
                noise=0.002, options=MeshOptions(order=1, maxh=0.25)),
@@ -224,7 +229,9 @@ def run_case(case: HiddenCase, *, seed: int | None = None, log=None, executor=No
     data = synthetic(case, seed=seed)
     t0 = time.perf_counter()
     bank = ForwardBank(data, case.options, rtol=case.rtol, jit=case.jit, executor=executor)
-    imp = improve(data, base_spec(case), bank=bank, candidates=builtin_effects(), log=log)
+    coarse = (ForwardBank(data, case.coarse, rtol=case.coarse_rtol, jit=case.jit, executor=executor)
+              if case.coarse is not None else None)
+    imp = improve(data, base_spec(case), bank=bank, candidates=builtin_effects(), log=log, coarse=coarse)
     wall = time.perf_counter() - t0
     first = imp.stages[0].diagnosis
     ranks = effect_ranks(first)

@@ -49,3 +49,24 @@ def test_a_two_level_refit_reaches_the_direct_refit_with_its_noise_and_fewer_fin
     for n in ("E", "k0"):
         assert abs(f.values[n] - direct.values[n]) < 0.05 * direct.stderr[n]
     assert f.nfev < direct.nfev and f.chi2 == pytest.approx(direct.chi2, rel=1e-4)
+
+
+def test_improve_with_a_coarse_level_gives_the_loops_answer():
+    """improve(coarse=...): the same moves and verdict, the final parameters within 0.2 of their
+    standard errors of the loop without the coarse level (both stop within 0.1 stderr of their
+    optimum, ngcart.loop.objective.GAIN_TOL)."""
+    from ngcart.loop.improve import improve
+    from ngcart.verification.hidden import CASES, builtin_effects
+    case = CASES["strain_permeability (confined)"]
+    data = synthetic(case)
+    runs = {}
+    for label, coarse in (("direct", None), ("two-level", ForwardBank(data, MeshOptions(order=1, layers=3),
+                                                                      rtol=3e-3))):
+        runs[label] = improve(data, base_spec(case), bank=ForwardBank(data, case.options, rtol=case.rtol),
+                              candidates=builtin_effects(), coarse=coarse)
+    a, b = runs["direct"], runs["two-level"]
+    assert b.verdict == a.verdict and [s.move.name for s in b.stages[1:]] == [s.move.name for s in a.stages[1:]]
+    assert any("multilevel:" in m for m in b.log)
+    fa, fb = a.final.fit, b.final.fit
+    for n in fa.free:
+        assert abs(fb.values[n] - fa.values[n]) < 0.2 * fa.stderr[n], n

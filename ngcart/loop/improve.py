@@ -143,11 +143,15 @@ class _Loop:
     def refit(self, fit, spec, alternatives=()):
         """``spec`` fitted to ``fit``'s data: directly, or first on the coarse bank
         (:func:`ngcart.loop.multilevel.two_level_refit`, the agreement noted)."""
-        if self.coarse is None:
-            return fit.refit_spec(spec, alternatives=alternatives, **self.fit_kw)
-        ml = two_level_refit(fit, spec, coarse=self.coarse, alternatives=alternatives, **self.fit_kw)
-        self.note(f"  {ml.summary()}")
-        return ml.fine
+        if self.coarse is not None:
+            try:
+                ml = two_level_refit(fit, spec, coarse=self.coarse, alternatives=alternatives, **self.fit_kw)
+            except SolverError as e:        # the coarse level fails where the fine one may not
+                self.note(f"  the coarse refit failed ({e}); refitting on the loop's resolution")
+            else:
+                self.note(f"  {ml.summary()}")
+                return ml.fine
+        return fit.refit_spec(spec, alternatives=alternatives, **self.fit_kw)
 
     def held_out(self, fit):
         stop = {k: self.fit_kw[k] for k in ("gain_tol", "grid_span") if k in self.fit_kw}
@@ -287,9 +291,13 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
     loop = _Loop(candidates=candidates, alpha=alpha, max_tries=max_tries,
                  cross_validate=cross_validate, fit_kw=fit_kw, log=log, refine=refine, coarse=coarse)
     if fitted is None and coarse is not None:
-        ml = multilevel_fit(experiment, model, free, coarse=coarse, bank=bank, **fit_kw)
-        loop.note(ml.summary())
-        fitted = ml.fine
+        try:
+            ml = multilevel_fit(experiment, model, free, coarse=coarse, bank=bank, **fit_kw)
+        except SolverError as e:
+            loop.note(f"the coarse fit failed ({e}); fitting on the loop's resolution")
+        else:
+            loop.note(ml.summary())
+            fitted = ml.fine
     first = fitted or _fit(experiment, model, free, options=options, bank=bank, **fit_kw)
     dx = loop.diagnose(first)
     stages = [Stage(first, dx)]

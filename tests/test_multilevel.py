@@ -35,8 +35,11 @@ def test_multilevel_fit_reaches_the_direct_fit_with_fewer_fine_evaluations(case_
     assert f.chi2 == pytest.approx(direct.chi2, rel=1e-4)
 
 
-def test_a_two_level_refit_reaches_the_direct_refit_with_its_noise_and_fewer_fine_evaluations(case_and_data):
-    """two_level_refit (improve's refits with a coarse bank): the answer is the fine refit's own."""
+def test_a_two_level_refit_reaches_the_direct_refit_with_its_noise_and_fewer_fine_evaluations(
+        case_and_data, monkeypatch):
+    """two_level_refit (improve's refits with a coarse bank): the answer is the fine refit's own;
+    where the coarse optimum misleads (forced here) the refit's starts are tried on the fine level."""
+    from ngcart.loop import multilevel
     from ngcart.loop.multilevel import two_level_refit
     case, data = case_and_data
     spec = base_spec(case)
@@ -46,9 +49,16 @@ def test_a_two_level_refit_reaches_the_direct_refit_with_its_noise_and_fewer_fin
                          alternatives=[{"E": 0.6}])
     f = ml.fine
     assert f.noise == 0.004 and ml.coarse.noise == 0.004 and f.bank is first.bank
+    assert ml.checks == 1 and "1 read back" in f.log[-1]     # the coarse optimum, solved once
     for n in ("E", "k0"):
         assert abs(f.values[n] - direct.values[n]) < 0.05 * direct.stderr[n]
     assert f.nfev < direct.nfev and f.chi2 == pytest.approx(direct.chi2, rel=1e-4)
+    monkeypatch.setattr(multilevel, "MISLED", 0.0)
+    misled = two_level_refit(first, spec, coarse=ForwardBank(data, MeshOptions(order=1, layers=2), rtol=5e-3),
+                             alternatives=[{"E": 0.6}]).fine
+    assert misled.nfev >= 2 + (f.nfev - 1)        # the start and its alternative evaluated too
+    for n in ("E", "k0"):
+        assert abs(misled.values[n] - direct.values[n]) < 0.05 * direct.stderr[n]
 
 
 def test_improve_with_a_coarse_level_gives_the_loops_answer():

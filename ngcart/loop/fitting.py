@@ -374,8 +374,9 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
                     update=Broyden() if not use_tangent and update == "broyden" else ExactJacobian(),
                     grid_span=grid_span)
     lo, hi = space.bounds()
-    if seed is not None:
-        obj.seed(seed, np.clip(space.theta(dict(values, **seed.values)), lo, hi))
+    if seed is not None:          # at the start values to round-off: keyed by the start itself
+        th_start, th_seed = np.clip(space.theta(values), lo, hi), np.clip(space.theta(dict(values, **seed.values)), lo, hi)
+        obj.seed(seed, th_start if np.allclose(th_seed, th_start, rtol=0, atol=1e-12) else th_seed)
     theta0 = start_point(obj, values, alternatives, lo, hi)
     if optimize:
         opts = {"bounds": (lo, hi), "ftol": ftol, "xtol": xtol, "max_nfev": max_nfev, "verbose": verbose}

@@ -31,10 +31,11 @@ class Multilevel:
     agree: bool
     tolerance: float
     wall_time: float
+    checks: int = 0                # fine evaluations before the fine fit (the coarse optimum's)
 
     def summary(self) -> str:
         worst = max((g for g in self.gap_over_stderr.values() if g is not None), default=0.0)
-        return (f"multilevel: coarse fit {self.coarse.nfev} evaluations, fine fit {self.fine.nfev}; "
+        return (f"multilevel: coarse fit {self.coarse.nfev} evaluations, fine fit {self.fine.nfev + self.checks}; "
                 f"the coarse optimum lies within {worst:.2f} stderr of the fine one ("
                 + ("agrees" if self.agree else f"does NOT agree within {self.tolerance:g} stderr") + ")")
 
@@ -48,15 +49,30 @@ def multilevel_fit(experiment, model, free=None, *, coarse, bank, tolerance: flo
     return _agreement(f, c, tolerance, t0)
 
 
+#: the coarse optimum misleads when its rms/noise on the fine level exceeds this multiple of the
+#: coarse fit's (at least of 1): :func:`two_level_refit` then also tries the refit's own starts
+MISLED = 2.0
+
+
 def two_level_refit(fitted: FitResult, spec, *, coarse, alternatives=(), tolerance: float = 1.0,
                     **kw) -> Multilevel:
     """Refit ``spec`` to ``fitted``'s data with its noise: on the bank ``coarse`` from the spec's
     values (and ``alternatives``, the best start kept), then on ``fitted``'s bank from the coarse
-    optimum.  A :class:`Multilevel` whose fine fit is the refit."""
+    optimum (and from the starts too where the coarse optimum misleads, MISLED).  A
+    :class:`Multilevel` whose fine fit is the refit."""
     t0 = time.perf_counter()
     c = fitted.refit_spec(spec, alternatives=alternatives, bank=coarse, **kw)
-    f = c.refit_spec(c.spec(), bank=fitted.bank, **kw)
-    return _agreement(f, c, tolerance, t0)
+    # the coarse optimum on the fine level (its evaluation seeds the fine fit): where its misfit
+    # is far above the coarse fit's, the coarse level does not represent the fine one and the
+    # refit's own start values are tried on the fine level too
+    at = c.refit_spec(c.spec(), bank=fitted.bank, optimize=False,
+                      **{k: v for k, v in kw.items() if k != "log"})
+    misled = at.rms_over_noise > MISLED * max(c.rms_over_noise, 1.0)
+    starts = [dict(spec.parameters)] + [dict(spec.parameters, **a) for a in alternatives] if misled else []
+    f = c.refit_spec(c.spec(), bank=fitted.bank, seed=at.evaluation(), alternatives=starts, **kw)
+    ml = _agreement(f, c, tolerance, t0)
+    ml.checks = at.nfev
+    return ml
 
 
 def _agreement(f: FitResult, c: FitResult, tolerance: float, t0: float) -> Multilevel:

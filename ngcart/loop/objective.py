@@ -20,9 +20,11 @@ prediction and tangent-linear Jacobian of the kept runs are known).
 
 Stopping (``gain_tol``): at an accepted point with an exact Jacobian J the Gauss-Newton step s
 predicts the chi^2 drop ||J s||^2 = r^T J (J^T J)^-1 J^T r; below ``gain_tol`` the point lies
-within sqrt(gain_tol) (unscaled) standard errors of the linearised optimum in every parameter
+within sqrt(gain_tol) standard errors of the linearised optimum in every parameter
 (|d theta_i| <= sqrt(gain (J^T J)^-1_ii)) and chi^2 within gain_tol of its minimum, far below what
-a likelihood-ratio test or AIC resolves: the fit stops there instead of letting the trust
+a likelihood-ratio test or AIC resolves (both gain and tolerance in units of the covariance's
+scale max(1, reduced chi^2): with a visible misfit the standard errors and the gate's
+quasi-likelihood tests widen by it, and so does the stop): the fit stops there instead of letting the trust
 region shrink on the adaptive time steps' noise in chi^2.
 
 Time grids (``grid_span``): an evaluation within ``grid_span`` in theta (a relative change of the
@@ -294,7 +296,10 @@ class Objective:
         span = np.maximum(np.abs(hi - lo), 1.0)
         free = ~((theta <= lo + 1e-10 * span) | (theta >= hi - 1e-10 * span))
         self.gain = gauss_newton_gain(J, r, free)
-        return self.gain < gain_tol
+        # in units of the covariance's scale max(1, reduced chi^2) (ngcart.loop.covariance): the
+        # standard errors a misfit widens are the ones the stop is "0.1 stderr" of
+        scale = max(1.0, float(r @ r) / max(1, r.size - int(np.sum(free))))
+        return self.gain < gain_tol * scale
 
     def jacobian(self, theta, *_):
         """dr/dtheta at ``theta``: cached, proposed by the update strategy, or computed."""

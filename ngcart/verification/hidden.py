@@ -164,16 +164,15 @@ def indentation_available() -> bool:
 #: Its data are made at rtol 1e-4 (the fibril runs reject a fifth of their steps; with data at
 #: 1e-5 the case had not finished its first stage after 2 h): the data's time error is still
 #: 10x below the fits' (rtol 1e-3).  Its fits use machine-code integrands (a refit with fibrils
-#: took 45 min interpreted; the compiler costs about 40 s per model structure).  The fibril
-#: case's fits walk to near their optimum on a coarse level (h 0.5 mm, rtol 3e-3: a third of
-#: the cost of an evaluation) and finish on the case's resolution (ngcart.loop.multilevel).
+#: took 45 min interpreted; the compiler costs about 40 s per model structure).  No coarse level
+#: (improve(coarse=)): after a multilevel base fit on this case the diagnosis scored every move
+#: 0 (docs/speed.md, "The loop"), a defect not yet found.
 INDENTATION = indentation_experiment(hold=30.0)
 INDENTATION_WITHDRAW = indentation_experiment(hold=30.0, unload=True)
 INDENTATION_CASES = {c.name: c for c in (
     HiddenCase("fibrils (indentation, 3 speeds)", INDENTATION_WITHDRAW, ("fibrils",),
                dict(E=0.5, k0=0.02, K=3.5), dict(E=0.4, k0=0.03), noise=0.002,
-               options=MeshOptions(order=1, maxh=0.25), data_rtol=1e-4, jit=True,
-               coarse=MeshOptions(order=1, maxh=0.5)),
+               options=MeshOptions(order=1, maxh=0.25), data_rtol=1e-4, jit=True),
     HiddenCase("strain_permeability (indentation, 3 speeds)", INDENTATION,
                ("strain_permeability",), dict(E=0.5, k0=0.02, M=10.0), dict(E=0.4, k0=0.03),
                noise=0.002, options=MeshOptions(order=1, maxh=0.25)),

@@ -157,34 +157,12 @@ def test_the_gauss_newton_gain_is_the_chi2_drop_of_a_linear_model():
     assert gauss_newton_gain(J, r, held) == pytest.approx(r @ r - np.sum((r + J[:, held] @ step2) ** 2))
 
 
-def test_the_gain_stop_ends_within_a_tenth_of_a_standard_error():
-    """gain_tol 0.01: every parameter within sqrt(0.01) = 0.1 stderr of the optimum (here the exact
-    one, to 1e-10), with fewer evaluations than scipy's tight tolerances."""
-    from ngcart.loop.optimiser import minimise
-    ends = {}
-    for tol in (None, 0.01):
-        obj = tangent_objective(TangentDecay())
-        lo, hi = obj.space.bounds()
-        th0 = obj.space.theta({"a": 1.0, "b": 1.0})
-        obj.residuals(th0)
-        sol = minimise(obj, th0, {"bounds": (lo, hi), "ftol": 1e-12, "xtol": 1e-12, "max_nfev": 100,
-                                  "verbose": 0}, tol)
-        J = obj.jacobian(sol.x)
-        ends[tol] = (sol.x, np.sqrt(np.diag(np.linalg.inv(J.T @ J))), obj.nfev, sol)
-    x, se, n_exact, _ = ends[None]
-    y, _, n_stop, sol = ends[0.01]
-    assert np.all(np.abs(y - x) <= 0.1 * se) and n_stop < n_exact
-    assert sol.success and "Gauss-Newton" in sol.message
-
-
-def test_the_gain_stop_is_read_in_the_misfit_widened_standard_errors():
-    """With a visible misfit (data of another form: a*exp(-t/b) + an offset and a wiggle, reduced chi^2
-    >> 1) the stop's tolerance scales with max(1, reduced chi^2), as the fit's standard errors
-    do (ngcart.loop.covariance): the end lies within 0.1 of those widened stderr of the optimum,
-    in fewer evaluations than scipy's tight tolerances."""
+def _stop_ends(measured):
+    """tol -> (end theta, stderr widened by max(1, reduced chi^2), evaluations, result, scale)
+    of the tangent-linear Decay fit to ``measured``, with scipy's tight tolerances (None) and
+    the Gauss-Newton stop 0.01."""
     from ngcart.loop.optimiser import minimise
     space = Space(("a", "b"), PARAMS, {"a": 1.0, "b": 1.0})
-    measured = [m + 0.5 + 0.5 * np.sin(3 * T) for m in Decay().predict({"a": 2.0, "b": 0.7})]
     ends = {}
     for tol in (None, 0.01):
         obj = Objective(TangentDecay(), space, {}, measured, 0.1, tangent=True)
@@ -197,6 +175,26 @@ def test_the_gain_stop_is_read_in_the_misfit_widened_standard_errors():
         r = obj.residuals(sol.x)
         s2 = max(1.0, float(r @ r) / (r.size - 2))
         ends[tol] = (sol.x, np.sqrt(s2 * np.diag(np.linalg.inv(J.T @ J))), obj.nfev, sol, s2)
+    return ends
+
+
+def test_the_gain_stop_ends_within_a_tenth_of_a_standard_error():
+    """gain_tol 0.01: every parameter within sqrt(0.01) = 0.1 stderr of the optimum (here the exact
+    one, to 1e-10), with fewer evaluations than scipy's tight tolerances."""
+    ends = _stop_ends(Decay().predict({"a": 2.0, "b": 0.7}))
+    x, se, n_exact, _, s2 = ends[None]
+    y, _, n_stop, sol, _ = ends[0.01]
+    assert s2 == 1.0
+    assert np.all(np.abs(y - x) <= 0.1 * se) and n_stop < n_exact
+    assert sol.success and "Gauss-Newton" in sol.message
+
+
+def test_the_gain_stop_is_read_in_the_misfit_widened_standard_errors():
+    """With a visible misfit (data of another form: a*exp(-t/b) + an offset and a wiggle, reduced
+    chi^2 >> 1) the stop's tolerance scales with max(1, reduced chi^2), as the fit's standard
+    errors do (ngcart.loop.covariance): the end lies within 0.1 of those widened stderr of the
+    optimum, in fewer evaluations than scipy's tight tolerances."""
+    ends = _stop_ends([m + 0.5 + 0.5 * np.sin(3 * T) for m in Decay().predict({"a": 2.0, "b": 0.7})])
     x, se, n_exact, _, s2 = ends[None]
     y, _, n_stop, sol, _ = ends[0.01]
     assert s2 > 10                                   # the misfit is visible

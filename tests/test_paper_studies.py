@@ -361,7 +361,11 @@ def test_convergence_indentation_quick_rtol(tmp_path, capsys):
         # the time error at rtol <= 1e-2 is below 0.5 % (measured <= 0.15 %; not monotone in rtol
         # at this level: the peak sits on the ramp's end, a breakpoint the stepper lands on)
         assert max(an[q]["errors"]) < 5e-3, (q, an[q])
-        assert an[q]["x_for_1pct_text"] == "finest within 1 % of previous"
+        # 1 % reached at every level: the finest within 1 % of the one before, or (where the
+        # differences are monotone) Richardson's rtol for 1 % looser than the loosest level
+        need = an[q]["x_for_1pct"]
+        assert (an[q]["x_for_1pct_text"] == "finest within 1 % of previous"
+                or (need is not None and need >= 0.01)), (q, an[q])
         assert an[q]["reference_kind"] in ("Richardson", "finest")
     assert 0.5 < an["fls_at_peak"]["values"][-1] < 1.05
     _, rows = _table(out, "| rtol | dofs")

@@ -165,8 +165,8 @@ def indentation_available() -> bool:
 #: 1e-5 the case had not finished its first stage after 2 h): the data's time error is still
 #: 10x below the fits' (rtol 1e-3).  Its fits use machine-code integrands (a refit with fibrils
 #: took 45 min interpreted; the compiler costs about 40 s per model structure).  No coarse level
-#: (improve(coarse=)): after a multilevel base fit on this case the diagnosis scored every move
-#: 0 (docs/speed.md, "The loop"), a defect not yet found.
+#: (improve(coarse=)): after a multilevel base fit on this case every move's perturbed run on
+#: the fit's grid failed in the contact active set and the moves scored 0 (docs/speed.md).
 INDENTATION = indentation_experiment(hold=30.0)
 INDENTATION_WITHDRAW = indentation_experiment(hold=30.0, unload=True)
 INDENTATION_CASES = {c.name: c for c in (

@@ -36,6 +36,8 @@ class Cand:
     statistic: float
     p_value: float = 1e-12
     predicted_rms_over_noise: float = 1.0
+    scored: bool = True
+    error: str | None = None
 
     @property
     def effect(self):

@@ -17,7 +17,9 @@ move as chi^2 - LM; ranked by p-value.
 
 *Verdict*: when the best move's p-value is below alpha / (number of moves) (Bonferroni):
 "missing-effect" if it adds an effect, "wrong-form" if it changes the form of an effect already
-in the model; else "discrepancy" when the residual is systematic (whiteness rejected: something
+in the model; "incomplete" when any move could not be scored (its sensitivity failed: the
+statistic is unknown, not zero, so no effect is named and the residual is not called noise or a
+discrepancy); else "discrepancy" when the residual is systematic (whiteness rejected: something
 is left that no move explains), unless it is significantly correlated from sample to sample and
 no larger than the noise (rms/noise <= CORRELATED_NOISE_RMS: correlated noise, reported with its
 lag-1 correlation), else "noise".  The score tests allow for serially correlated noise
@@ -79,8 +81,9 @@ def where(fit, alpha: float = ALPHA) -> dict:
 
 
 #: diagnosis verdicts: a move is significant (adding an effect / changing an effect's form), or
-#: one is but the mesh's error rivals it ("resolution"), or none is
-VERDICTS = ("missing-effect", "wrong-form", "resolution", "discrepancy", "noise")
+#: one is but the mesh's error rivals it ("resolution"), or none is; "incomplete": some move
+#: could not be scored, so neither a ranking nor the absence of a significant move can be read
+VERDICTS = ("missing-effect", "wrong-form", "resolution", "incomplete", "discrepancy", "noise")
 
 
 @dataclass(eq=False)
@@ -153,10 +156,13 @@ class Diagnosis:
             lines.append(f"    {run['name']}: {run['rms_over_noise']:.2f}  ({ph})")
         lines.append(f"[[Moves]] (significant when p < {self.threshold:.2g})")
         for c in self.candidates:
+            if not c.scored:
+                lines.append(f"    {c.rank}. {c.name:<44} not scored: {c.error}")
+                continue
             est = ", ".join(f"{k} ~ {v:.3g}" for k, v in c.estimate.items())
             lines.append(f"    {c.rank}. {c.name:<44} LM = {c.statistic:10.2f}  p = "
                          f"{format_p(c.p_value, c.log10_p):>8}  predicted rms/noise "
-                         f"{c.predicted_rms_over_noise:.3f}  ({est})" + (f"  [{c.error}]" if c.error else ""))
+                         f"{c.predicted_rms_over_noise:.3f}  ({est})")
         if not self.candidates:
             lines.append("    (the model admits no move)")
         m = self.mesh
@@ -187,6 +193,19 @@ class Diagnosis:
         return names
 
 
+def incomplete_text(unscored, total: int, best, threshold: float) -> str:
+    """The explanation of an "incomplete" diagnosis: which moves could not be scored and why."""
+    names = ", ".join(c.name for c in unscored)
+    text = (f"could not score {len(unscored)} of {total} moves ({names}): {unscored[0].error}. "
+            "A move that cannot be scored may be the one that explains the misfit, so no effect "
+            "is named and the residual is not called noise or a discrepancy")
+    if best is not None:
+        text += (f" (the best scored move, {best.name}, has p = {format_p(best.p_value, best.log10_p)}"
+                 + (", significant" if best.p_value < threshold else ", not significant") + ")")
+    return text + ("; re-run at a finer time tolerance (rtol) or with the moves' effects left out "
+                   "of the candidates to read the others")
+
+
 def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = False,
              log=None, refine: Refinement | bool = True) -> Diagnosis:
     """Diagnose a :class:`ngcart.loop.fitting.FitResult` (see the module doc); ``candidates``: the
@@ -211,7 +230,7 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = F
     cands = [score(fit, m, check_null=check_null, log=note, records=records) for m in moves]
     for fm, _ in ahead:
         fm.drop_ahead()
-    cands.sort(key=lambda c: (c.rank_key, -c.statistic, c.name))
+    cands.sort(key=lambda c: (not c.scored, c.rank_key, -c.statistic, c.name))
     for i, c in enumerate(cands):
         c.rank = i + 1
         if c.null_mismatch is not None and c.null_mismatch > 1e-3:
@@ -222,6 +241,12 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = F
     best = cands[0] if cands else None
     pooled = wh["whiteness"]
     mesh = None
+    unscored = [c for c in cands if not c.scored]
+    if unscored:
+        text = incomplete_text(unscored, len(cands), best if best is not None and best.scored else None,
+                               threshold)
+        note(text)
+        return Diagnosis(fit, wh, cands, "incomplete", None, text, alpha, threshold, messages)
     if best is not None and best.p_value < threshold and refine:
         mesh = (refine if isinstance(refine, Refinement) else Refinement()).check(fit, best, log=note)
     if mesh is not None and mesh.rival:

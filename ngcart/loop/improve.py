@@ -19,7 +19,7 @@ identifiable).  A stage whose model holds a scanned nuisance (a relaxation time)
 misses something is first refitted from the nuisance's other scan values (a *restart*): a
 refit that ended in a local basin leaves a misfit a spurious effect would absorb.
 
-The end is one of four honest answers:
+The end is one of five honest answers:
   noise        the residual is consistent with the noise; the moves taken are the answer;
   discrepancy  the residual stays systematic and no move passes the gate: where it lives (runs
                and phases), its shape (figure), the best move that failed and why; the model's
@@ -27,7 +27,9 @@ The end is one of four honest answers:
   ambiguous    two moves of different effects explain the data equally well;
   resolution   a move is significant but refining the mesh could remove about as much chi^2
                (:mod:`ngcart.loop.meshcheck`): nothing is added, re-run finer before reading
-               effects (``refine=False`` skips that check).
+               effects (``refine=False`` skips that check);
+  incomplete   the last diagnosis could not score some move (its sensitivity failed): nothing
+               more is added and the residual is not judged; which moves and why.
 Acceptance: a move is kept only if its stage, or a later one, brings rms/noise to at most ``far``
 (default 2); beyond that last stage the moves absorb part of a misfit they do not explain, are
 not accepted, and the verdict is "discrepancy".
@@ -414,6 +416,10 @@ def _conclude(stages, stop, far, failed_best, competing, max_stages):
             f"{last.fit.rms_over_noise:.2f} (> {far:g}): not accepted"), where_
     if stop == "noise":
         return "noise", dx.explanation, None
+    if stop == "incomplete":
+        return "incomplete", dx.explanation + (
+            f" (the moves taken before it: {', '.join(s.move.name for s in stages[1:])})"
+            if len(stages) > 1 else ""), None
     if stop == "resolution":
         return "resolution", dx.explanation + (
             f" (the moves taken before it: {', '.join(s.move.name for s in stages[1:])})"

@@ -263,8 +263,14 @@ class Candidate:
         return {n: self.move.start[n] for n in self.move.nuisance}
 
     @property
+    def scored(self) -> bool:
+        """False when the move's sensitivity could not be computed (``error`` says why): its
+        statistic is then unknown -- not zero -- and no verdict may rest on its absence."""
+        return self.error is None
+
+    @property
     def feasible(self) -> bool:
-        return self.statistic > 0
+        return self.scored and self.statistic > 0
 
     @property
     def log10_p(self) -> float:
@@ -299,9 +305,10 @@ class Candidate:
 
     def to_dict(self) -> dict:
         side = {1: "one-sided (>= null)", -1: "one-sided (<= null)", 0: "two-sided"}
+        ok = self.scored
         return {"move": self.move.to_dict(), "kind": self.kind, "name": self.name, "effect": self.effect,
-                "rank": self.rank, "statistic": self.statistic,
-                "p_value": self.p_value, "log10_p_value": self.log10_p,
+                "rank": self.rank, "scored": ok, "statistic": self.statistic if ok else None,
+                "p_value": self.p_value if ok else None, "log10_p_value": self.log10_p if ok else None,
                 "predicted_rms_over_noise": self.predicted_rms_over_noise,
                 "predicted_chi2": self.predicted_chi2, "parameters": list(self.parameters),
                 "null": self.null, "test": ", ".join(side[s] for s in self.sides),
@@ -413,6 +420,25 @@ def replayed_solves(fit, moves) -> list[tuple]:
     return out
 
 
+def halved(grid) -> np.ndarray:
+    """The time grid with a step's midpoint inserted into every step."""
+    g = np.asarray(grid, float)
+    out = np.empty(2 * len(g) - 1)
+    out[0::2], out[1::2] = g, 0.5 * (g[1:] + g[:-1])
+    return out
+
+
+def _difference_quotients(fm, values, space, params, move, base, log):
+    """(base, per-run d prediction / d theta of ``move.tested``) by differences on ``fm``'s
+    grids from ``base``: forward differences for the linear parameters, the second-order
+    column for those with ``null_order`` 2 (:func:`_quadratic_column`)."""
+    _, jac = fd_jacobian(fm, values, space, base=base, log=log)
+    for j, name in enumerate(move.tested):
+        if params[name].null_order == 2:
+            _quadratic_column(fm, values, name, params[name], base, jac, j)
+    return base, jac
+
+
 def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=None) -> Candidate:
     """The score test of ``move`` with its nuisances at ``move.start``; ``records`` (from
     :func:`fit_records`): the sensitivities replay the fit's states instead of re-solving
@@ -454,16 +480,28 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=No
                     j = move.tested.index(tested)
                     for i, c in enumerate(cols):
                         jac[i][:, j] = c[:, k] * dv[j]
+                for j, name in enumerate(move.tested):
+                    if params[name].null_order == 2:
+                        _quadratic_column(fm, values, name, params[name], base, jac, j)
             else:
-                _, jac = fd_jacobian(fm, values, space, base=base, log=log)
+                try:
+                    base, jac = _difference_quotients(fm, values, space, params, move, base, log)
+                except SolverError as e:
+                    # a perturbed run the fit's grids do not carry (e.g. an active set that
+                    # settles on the fit's steps but not 1e-6 away): again with every step
+                    # halved, the base solved on those grids too (like compared with like)
+                    if log:
+                        log(f"move {move.name}: on the fit's time grids: {e}; again with the steps halved")
+                    fm.grids = [None if g is None else halved(g) for g in fit.grids]
+                    finer = fm.predict(values, adapt=False)
+                    _, jac = _difference_quotients(fm, values, space, params, move, finer, log)
             for j, name in enumerate(move.tested):
                 if params[name].null_order == 2:
-                    _quadratic_column(fm, values, name, params[name], base, jac, j)
                     dv[j] = 1.0
     except SolverError as e:
         if log:
-            log(f"move {move.name}: {e}")
-        return failed(f"solver failed: {e}")
+            log(f"move {move.name}: not scored: {e}")
+        return failed(f"not scored: the solver failed ({e})")
     mismatch = (float(np.max(np.abs(np.concatenate(base) - np.concatenate(fit.prediction)))) / fit.noise
                 if check_null and not move.blend else None)
     Jpsi = np.vstack(jac) / fit.noise

@@ -6,7 +6,7 @@
 A :class:`Trial` is one refit after a scored move with its identifiability gate; a
 :class:`Stage` is a fitted model with its diagnosis and the trial that made it; an
 :class:`Improvement` holds the stages, the verdict (noise / discrepancy / ambiguous /
-resolution) and its explanation, the refits not taken, and where a discrepancy lives.
+resolution / incomplete) and its explanation, the refits not taken, and where a discrepancy lives.
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 #: the default acceptance bound of rms/noise (see ngcart.loop.improve)
 FAR = 2.0
 #: verdicts of the loop
-VERDICTS = ("noise", "discrepancy", "ambiguous", "resolution")
+VERDICTS = ("noise", "discrepancy", "ambiguous", "resolution", "incomplete")
 
 
 @dataclass(eq=False)
@@ -89,8 +89,10 @@ class Stage:
                 "chi2": f.chi2, "aic": f.aic, "bic": f.bic, "n_free": len(f.free),
                 "parameters": f.parameters_dict(),
                 "verdict": self.diagnosis.verdict, "effect": self.diagnosis.effect,
-                "candidates": [{"move": c.name, "kind": c.kind, "effect": c.effect, "p_value": c.p_value,
-                                "predicted_rms_over_noise": c.predicted_rms_over_noise}
+                "candidates": [{"move": c.name, "kind": c.kind, "effect": c.effect,
+                                "p_value": c.p_value if c.scored else None,
+                                "predicted_rms_over_noise": c.predicted_rms_over_noise,
+                                **({"error": c.error} if not c.scored else {})}
                                for c in self.diagnosis.candidates],
                 "refits_not_taken": [t.to_dict() for t in self.tried]}
 

@@ -6,6 +6,7 @@ import ngsolve as ngs
 import numpy as np
 
 from ngcart.fem.active_set import ActiveSetNewton
+from ngcart.fem.contact import SettledSet
 
 
 class CubeRoot:
@@ -30,7 +31,7 @@ class CubeRoot:
         self.free, self.ndof = fes.FreeDofs(), fes.ndof
         self.blocks = {"u": np.arange(fes.ndof)}
         self.solver, self.contact_tol = "umfpack", 1e-5
-        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0}
+        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0, "replayed_sets": 0}
         self.model = SimpleNamespace(values={}, linear=False)
         self.jacobian_version = 0
         self.cycle, self.k = cycle, 0
@@ -55,6 +56,32 @@ class CubeRoot:
 
     def active_set_check(self, scales):
         return True, 0.0, self.frozen_active_set
+
+    def settled_active_set(self, violation):
+        return SettledSet(np.array([float(self.k)]), np.packbits([True]), 1, violation)
+
+    def seed_active_set(self, settled):
+        self.k = int(settled.values[0])
+        self.p.Set(self.targets[self.k])
+        return True
+
+
+class Degenerate(CubeRoot):
+    """Every set is inconsistent, the next one in the cycle, with a violation per set: set 2
+    is the least violating (4e-4, accepted as the cycle's best below 100 contact_tol)."""
+
+    violations = (3e-3, 2e-3, 4e-4)
+
+    def active_set_check(self, scales):
+        self.checked = (self.k + 1) % 3
+        return False, self.violations[self.k], np.array([self.checked])
+
+    def freeze_active_set(self):
+        """The set the last check found (the next in the cycle), frozen as the device does."""
+        if getattr(self, "checked", None) is not None:
+            self.k, self.checked = self.checked, None
+            self.p.Set(self.targets[self.k])
+        return self.frozen_active_set
 
 
 def test_a_cycling_active_set_is_kept_and_the_solve_converges():
@@ -88,3 +115,29 @@ def test_the_last_factorisation_starts_the_next_solve_until_the_tangent_changes(
     rep = newton.solve(prob.free, scales=scales)
     assert rep.converged and rep.factorisations >= 1
 
+
+
+def test_a_replayed_step_starts_from_its_settled_set_and_accepts_it_at_its_violation():
+    """A step of a replayed grid starts from the set the recording run's step settled on and
+    accepts it at once at the violation that run accepted (no active-set update), where the
+    predictor's set would go round the cycle first; a seeded set that now violates more than
+    it did is not taken on trust."""
+    prob = Degenerate(cycle=True)
+    newton = ActiveSetNewton(prob, tol=1e-9, max_updates=6)
+    rep = newton.solve(prob.free, scales={"u": 1.0})
+    assert rep.converged and rep.settled is not None
+    settled = rep.settled
+    assert int(settled.values[0]) == 2 and settled.violation == 4e-4      # the cycle's best
+    cold_updates = prob.stats["active_set_updates"]
+    assert cold_updates >= 2
+    prob2 = Degenerate(cycle=True)
+    rep2 = ActiveSetNewton(prob2, tol=1e-9, max_updates=6).solve(prob2.free, scales={"u": 1.0},
+                                                                 start_set=settled)
+    assert rep2.converged and prob2.k == 2
+    assert prob2.stats["active_set_updates"] == 0 and prob2.stats["replayed_sets"] == 1
+    np.testing.assert_allclose(prob2.gf.vec.FV().NumPy(), 3.0, rtol=1e-8)
+    # recorded as consistent (violation 0) but 4e-4 now: the outer loop goes on
+    prob3 = Degenerate(cycle=True)
+    ActiveSetNewton(prob3, tol=1e-9, max_updates=6).solve(
+        prob3.free, scales={"u": 1.0}, start_set=SettledSet(settled.values, settled.flags, 1, 0.0))
+    assert prob3.stats["active_set_updates"] >= 1 and prob3.stats["replayed_sets"] == 0

@@ -308,10 +308,20 @@ class ActiveSetNewton(Newton):
         rep.reason = f"no convergence in {self.maxit} iterations (last correction {corr:.2e})"
         return rep
 
-    def solve(self, free, *, scales: dict, key=None, sensitivities: bool = False) -> NewtonReport:
+    def solve(self, free, *, scales: dict, key=None, sensitivities: bool = False,
+              start_set=None) -> NewtonReport:
+        """Solve the step; ``start_set``: the :class:`ngcart.fem.contact.SettledSet` of this
+        step in an earlier run on the same time grid, frozen first instead of the predictor's
+        set and accepted at the violation that run accepted it at (a replayed grid then follows
+        its run's contact history: the perturbed runs of a difference quotient differ from the
+        base only by the parameter, not by a switch point settled another way).  The report's
+        ``settled`` is the set this step settled on."""
         prob = self.problem
         total = NewtonReport(converged=False)
         frozen = prob.freeze_active_set()
+        seeded = start_set is not None and prob.seed_active_set(start_set)
+        if seeded:
+            frozen = prob.frozen_active_set
         seen = {frozen.tobytes()}
         best = None
         for k in range(self.max_updates + 1):
@@ -324,13 +334,17 @@ class ActiveSetNewton(Newton):
                 total.reason = f"inner Newton after {k} active-set updates: {rep.reason}"
                 return total
             consistent, violation, active = prob.active_set_check(scales)
-            if consistent or violation <= prob.contact_tol:
+            replayed = (seeded and k == 0 and not consistent
+                        and violation <= start_set.violation + prob.contact_tol)
+            if consistent or violation <= prob.contact_tol or replayed:
                 total.converged = True
+                total.settled = prob.settled_active_set(0.0 if consistent else violation)
                 if not consistent:
                     prob.stats["degenerate_accepts"] += 1
+                prob.stats["replayed_sets"] += int(seeded and k == 0)
                 return total
             if best is None or violation < best[0]:
-                best = (violation, prob.gf.vec.FV().NumPy().copy())
+                best = (violation, prob.gf.vec.FV().NumPy().copy(), prob.settled_active_set(violation))
             sig = active.tobytes()
             if sig in seen:
                 break
@@ -342,6 +356,7 @@ class ActiveSetNewton(Newton):
             prob.freeze_active_set()
             prob.stats["degenerate_accepts"] += 1
             total.converged = True
+            total.settled = best[2]
             return total
         total.reason = (f"contact active set did not settle (cycle or {self.max_updates} updates; "
                         f"least violation {best[0] if best else float('nan'):.2e})")

@@ -41,6 +41,7 @@ extrapolated from the previous steps); ``seal="none"`` does not switch.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from ngsolve import (
@@ -104,6 +105,18 @@ def smallest_segment(mesh, name: str) -> float:
     return best
 
 
+@dataclass(frozen=True, eq=False)
+class SettledSet:
+    """The active set and seal a step settled on (:meth:`CylinderContact.settled_active_set`):
+    ``values`` of the surface dofs of the state that froze them, the packed ``flags`` (``size``
+    of them) and the ``violation`` they were accepted at (0: consistent)."""
+
+    values: np.ndarray
+    flags: np.ndarray
+    size: int
+    violation: float
+
+
 class CylinderContact:
     """The contact part of the indentation device (a mixin of
     :class:`ngcart.fem.indentation.IndentationProblem`; see the module docstring).
@@ -125,7 +138,43 @@ class CylinderContact:
         self._lobatto_xy = self._surface_points(lobatto_points(self.order + 1)[0], unique=True)
         self._seal_xy = self._surface_points(np.array([p[0] for p in seep_rule.points]),
                                              unique=False)
-        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0}
+        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0, "replayed_sets": 0}
+
+    @property
+    def _surface_dofs(self) -> np.ndarray:
+        """The dofs of the contact surface (u, p and lam on the top, and the depth): all that
+        the active set and the seal of a state depend on."""
+        if not hasattr(self, "_surface_dofs_cache"):
+            top = np.flatnonzero(np.asarray(self.X.GetDofs(self.mesh.Boundaries(self.top)), dtype=bool))
+            self._surface_dofs_cache = np.union1d(top, [self.delta_dof]).astype(np.int64)
+        return self._surface_dofs_cache
+
+    def settled_active_set(self, violation: float) -> SettledSet:
+        """The active set and seal frozen now (the state's surface dofs that define them, their
+        flags) with the violation they were accepted at: what a replay of the step starts from
+        (:meth:`seed_active_set`)."""
+        return SettledSet(self.state_act.vec.FV().NumPy()[self._surface_dofs].copy(),
+                          np.packbits(self._frozen), self._frozen.size, float(violation))
+
+    def seed_active_set(self, settled: SettledSet) -> bool:
+        """Freeze the active set and seal of ``settled`` (a step of another run on the same
+        mesh) instead of those of the current state; False (nothing changed) when it does not
+        give the recorded flags here."""
+        dofs = self._surface_dofs
+        if settled.values.shape != dofs.shape or settled.size != self._frozen.size:
+            return False
+        x = self.gf.vec.FV().NumPy()
+        keep, own = x[dofs].copy(), self._frozen
+        x[dofs] = settled.values
+        try:
+            flags = self.freeze_active_set()
+        finally:
+            x[dofs] = keep
+        if not np.array_equal(np.packbits(flags), settled.flags):
+            self.state_act.vec.data = self.gf.vec      # as before: frozen at the current state
+            self._frozen = own
+            return False
+        return True
 
     def _reset_contact(self):
         """Back to the start of a run: no frozen sets, the indenter at x_c(0)."""
@@ -133,7 +182,7 @@ class CylinderContact:
         self.state_seal.vec[:] = 0.0
         self.xc.Set(self.path(0.0))
         self.eps.Set(self._penalty_value())
-        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0}
+        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0, "replayed_sets": 0}
 
     def _contact_state(self) -> dict:
         return {"act": self.state_act.vec.FV().NumPy().copy(),
@@ -145,7 +194,8 @@ class CylinderContact:
         self.state_seal.vec.FV().NumPy()[:] = state["seal"]
         self.xc.Set(float(state["xc"]))
         self.eps.Set(float(state["eps"]))
-        self.stats = dict(state["stats"])
+        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0, "replayed_sets": 0,
+                      **state["stats"]}
 
     # -- geometry of the contact ------------------------------------------------------------
     def _penalty_value(self) -> float:

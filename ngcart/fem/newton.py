@@ -31,6 +31,8 @@ class NewtonReport:
     corrections: list = field(default_factory=list)   # scaled max-norm of each update
     factorisations: int = 0
     reason: str = ""
+    #: the contact active set the solve settled on (ngcart.fem.contact.SettledSet), else None
+    settled: object = None
 
 
 @dataclass

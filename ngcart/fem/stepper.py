@@ -60,6 +60,9 @@ class Trajectory:
     fluid_force: np.ndarray      # pore-pressure part of the platen force
     newton_iterations: np.ndarray
     stats: dict = field(default_factory=dict)
+    #: per accepted step the contact active set it settled on (ngcart.fem.contact.SettledSet;
+    #: devices with an active-set solver), else None: what a replay of ``time`` starts from
+    settled: list | None = None
 
 
 def _extrapolate(ts, xs, t):
@@ -163,7 +166,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
               order: int = 2, dt0: float | None = None, dt_max: float | None = None,
               newton_tol: float = NEWTON_TOL, max_cutbacks: int = 8, scales: dict | None = None,
               progress=None, on_step=None, times=None, tangent=None, checkpoint=None,
-              resume=None, record=None, replay=None) -> Trajectory:
+              resume=None, record=None, replay=None, settled=None) -> Trajectory:
     """Integrate ``problem`` over ``history`` (a :class:`ngcart.experiment.protocol.LoadHistory`).
 
     control: "displacement" (history gives delta(t), mm) or "force" (history gives F(t) of the
@@ -183,6 +186,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     replay: such a list, with ``times`` its grid and a ``tangent``: no Newton iteration, every
     step takes the recorded state and the tangent factorised there
     (:class:`ngcart.fem.tangent.NullReplay`).
+    settled: with ``times``, the :attr:`Trajectory.settled` of the run that made the grid: each
+    step's contact active set starts from (and is accepted at the violation of) that run's.
     """
     if control not in ("displacement", "force"):
         raise ValueError(f"control must be 'displacement' or 'force', not {control!r}")
@@ -213,6 +218,9 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         t_end = float(grid[-1])
     if replay is not None and (grid is None or tangent is None or len(replay) != len(grid) - 1):
         raise ValueError("replay needs its time grid (times) and a tangent, one state per step")
+    if settled is not None and (grid is None or len(settled) != len(grid) - 1):
+        raise ValueError("settled active sets need their time grid (times), one per step")
+    sets = []                   # the active set each accepted step settled on
     if resume is not None:
         if grid is not None or tangent is not None:
             raise ValueError("resume works with adaptive steps and without sensitivities")
@@ -264,8 +272,11 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
                 inverse = tangent.factorisation(newton, free, key)
                 rep = NewtonReport(converged=True)
                 break
+            kw = newton_kw
+            if settled is not None and settled[st.steps] is not None:
+                kw = dict(newton_kw, start_set=settled[st.steps])
             try:
-                rep = newton.solve(free, scales=scales["blocks"], key=key, **newton_kw)
+                rep = newton.solve(free, scales=scales["blocks"], key=key, **kw)
             except LINEAR_SOLVER_ERRORS as e:   # e.g. a singular matrix in the factorisation
                 rep = NewtonReport(converged=False, reason=f"the linear solver failed: {e}")
             if rep.converged:
@@ -302,6 +313,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         st.steps += 1
         if record is not None:
             record.append((x.copy(), newton.res.FV().NumPy().copy()))
+        sets.append(rep.settled)
         if tangent is not None:
             tangent.step(newton.last_inverse if inverse is None else inverse, free)
         problem.accept()
@@ -334,8 +346,10 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
                  factorisations=newton.total_factorisations - fact0,
                  dofs=problem.ndof, wall_time=round(wall, 4), timers=timers,
                  min_J=watch.minimum, min_J_time=watch.time)
+    complete = len(sets) == st.steps and any(v is not None for v in sets)
     return Trajectory(np.array(st.time), np.array(st.delta), np.array(st.force),
-                      np.array(st.fluid_force), np.array(st.iterations), stats)
+                      np.array(st.fluid_force), np.array(st.iterations), stats,
+                      settled=sets if complete else None)
 
 
 def _reject_order(q: int, h: float, est: float, t: float, last) -> float:

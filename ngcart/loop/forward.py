@@ -43,15 +43,49 @@ def interpolate_segments(t, y, ts, breakpoints) -> np.ndarray:
     return out
 
 
+class SettledSets:
+    """The contact active sets the steps of the latest adaptive runs settled on
+    (:attr:`ngcart.fem.stepper.Trajectory.settled`), per run and time grid: a replay of such a
+    grid starts every step from its run's set (:func:`ngcart.fem.stepper.integrate`), so the
+    perturbed runs of a difference quotient follow the base run's contact history.  One store
+    serves every forward model of a bank (one mesh); the last ``size`` grids are kept."""
+
+    def __init__(self, size: int = 16):
+        from collections import OrderedDict
+        self.size, self._sets = size, OrderedDict()
+
+    @staticmethod
+    def _key(run, grid) -> tuple:
+        import hashlib
+        return (run.name, hashlib.sha1(np.ascontiguousarray(grid, dtype=float).tobytes()).hexdigest())
+
+    def put(self, run, traj) -> None:
+        if traj.settled is None:
+            return
+        key = self._key(run, traj.time)
+        self._sets[key] = traj.settled
+        self._sets.move_to_end(key)
+        while len(self._sets) > self.size:
+            self._sets.popitem(last=False)
+
+    def get(self, run, grid):
+        """The settled sets of ``grid``'s steps in ``run``, or None."""
+        if grid is None:
+            return None
+        return self._sets.get(self._key(run, grid))
+
+
 class ForwardModel:
     """``ForwardModel(experiment, model)``; ``predict(values)``, ``jacobian(values, names)``."""
 
     def __init__(self, experiment, model, options: MeshOptions = MeshOptions(), *,
                  rtol: float = 1e-4, newton_tol: float = 1e-10, jit: bool = False, executor=None,
-                 journal=None):
+                 journal=None, settled: SettledSets | None = None):
         self.experiment, self.model, self.options = experiment, model, options
         #: ngcart.loop.journal.SolveJournal: solves stored and replayed (a resumable loop), or None
         self.journal = journal
+        #: the active sets of the adaptive runs' steps, which replays of their grids start from
+        self.settled = settled if settled is not None else SettledSets()
         self.rtol, self.newton_tol = rtol, newton_tol
         self.jit = jit
         self._problem = None             # built on first use (not at all when workers solve the runs)
@@ -94,6 +128,7 @@ class ForwardModel:
         view._ahead = {}
         view.remote = None if self.remote is None else self.remote.subset(indices)
         view.journal = self.journal
+        view.settled = self.settled
         return view
 
     # -- data ------------------------------------------------------------------------------
@@ -122,10 +157,11 @@ class ForwardModel:
         self.evaluations += 1
         return out
 
-    def solve_run(self, i: int, grid=None, names=None):
+    def solve_run(self, i: int, grid=None, names=None, settled=None):
         """(trajectory, observable at the sample times, Jacobian or None) of run ``i`` at the
-        model's current values: ``grid`` replays a time grid (None adapts), ``names`` adds the
-        tangent-linear sensitivities to those parameters.  Stores the grid and trajectory."""
+        model's current values: ``grid`` replays a time grid (None adapts) from the active sets
+        ``settled`` of its steps (if any), ``names`` adds the tangent-linear sensitivities to
+        those parameters.  Stores the grid and trajectory."""
         tl = None
         if names is not None:
             from ngcart.fem.tangent import TangentLinear
@@ -133,7 +169,7 @@ class ForwardModel:
             if names not in self._tangents:
                 self._tangents[names] = TangentLinear(self.problem, names)
             tl = self._tangents[names]
-        traj = self._integrate(i, grid, tl)
+        traj = self._integrate(i, grid, tl, settled=settled if grid is not None else None)
         if grid is None:
             self.grids[i] = traj.time
         self.trajectories[i] = traj
@@ -226,21 +262,27 @@ class ForwardModel:
                     for i, run in enumerate(self.experiment.runs)]
             out = [self.journal.get(k) for k in keys]
         todo = [i for i in range(n) if out[i] is None]
+        sets = self.settled_sets(grids)
         if todo and self.remote is None:
             for i in todo:
-                out[i] = self.solve_run(i, grids[i], names)
+                out[i] = self.solve_run(i, grids[i], names, sets[i])
                 if self.journal is not None:          # stored at once: an interruption keeps it
                     self.journal.put(keys[i], out[i])
         elif todo:
-            out = self.remote.solve(dict(self.model.values), grids, names)
+            out = self.remote.solve(dict(self.model.values), grids, names, sets)
             if self.journal is not None:
                 for i in todo:
                     self.journal.put(keys[i], out[i])
         for i, (traj, _, _) in enumerate(out):
             if grids[i] is None:
                 self.grids[i] = traj.time
+                self.settled.put(self.experiment.runs[i], traj)
             self.trajectories[i] = traj
         return out
+
+    def settled_sets(self, grids) -> list:
+        """Per run the active sets its replayed grid starts from (None: adapted, or none kept)."""
+        return [self.settled.get(run, g) for run, g in zip(self.experiment.runs, grids)]
 
     def drop_ahead(self) -> None:
         """Forget the solves done ahead that were not read back."""
@@ -355,7 +397,8 @@ def solve_ahead(requests) -> int:
         if key in fm._ahead:
             continue
         first = len(tasks)
-        tasks += [(fm.remote.token, fm.remote.recipe, fm.remote.indices[k], full, fm.grids[k], None)
+        sets = fm.settled_sets(fm.grids)
+        tasks += [(fm.remote.token, fm.remote.recipe, fm.remote.indices[k], full, fm.grids[k], None, sets[k])
                   for k in range(len(fm.remote.indices))]
         todo.append((fm, key, first))
     if not todo:
@@ -389,9 +432,11 @@ class RemoteRuns:
     def subset(self, indices) -> "RemoteRuns":
         return RemoteRuns(self.executor, self.recipe, [self.indices[i] for i in indices], self.token)
 
-    def solve(self, values: dict, grids, names) -> list:
+    def solve(self, values: dict, grids, names, settled=None) -> list:
         order = sorted(range(len(self.indices)), key=lambda k: -self.cost[k])
-        tasks = [(self.token, self.recipe, self.indices[k], values, grids[k], names) for k in order]
+        settled = settled or [None] * len(self.indices)
+        tasks = [(self.token, self.recipe, self.indices[k], values, grids[k], names, settled[k])
+                 for k in order]
         out = [None] * len(order)
         for k, res in zip(order, self.executor.map(solve_remote_run, tasks)):
             out[k] = res
@@ -402,7 +447,7 @@ class RemoteRuns:
 def solve_remote_run(task):
     """Executor task: (trajectory, prediction, Jacobian) of one run (see :class:`RemoteRuns`)."""
     from ngcart.loop.executor import worker_cache
-    token, recipe, i, values, grid, names = task
+    token, recipe, i, values, grid, names, settled = task
 
     def build():
         from ngcart.physics.model import Biphasic
@@ -412,4 +457,4 @@ def solve_remote_run(task):
 
     fm = worker_cache(("forward", token), build)
     fm.model.set(**values)
-    return fm.solve_run(i, grid, names)
+    return fm.solve_run(i, grid, names, settled)

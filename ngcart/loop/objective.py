@@ -158,6 +158,7 @@ class Objective:
         self.grid_span = grid_span   # module doc (None: every evaluation adapts its grids)
         self.grid_at = None          # theta of the adaptive run that made fm.grids
         self.replayed = 0            # evaluations that replayed a grid
+        self.replay_failures = 0     # replays the solver failed on (then adapted)
 
     # -- what a fit reads -----------------------------------------------------------------------
     def values(self, theta) -> dict:
@@ -173,7 +174,8 @@ class Objective:
         return (f"{self.nfev} evaluations, {self.njev - self.broyden_updates} exact and "
                 f"{self.broyden_updates} Broyden Jacobians, {self.failures} solver failures"
                 + (f", {self.reused} read back" if self.reused else "")
-                + (f", {self.replayed} on replayed grids" if self.replayed else ""))
+                + (f", {self.replayed} on replayed grids" if self.replayed else "")
+                + (f", {self.replay_failures} replays failed and adapted" if self.replay_failures else ""))
 
     def note(self, msg: str) -> None:
         if self._note:
@@ -196,6 +198,7 @@ class Objective:
                 if adapt:
                     raise
                 adapt = True              # a replayed grid has no step control: adapt instead
+                self.replay_failures += 1
                 pred = self._solve(theta, adapt)
         except (SolverError, InputError) as e:
             self.failures += 1

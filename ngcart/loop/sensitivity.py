@@ -24,7 +24,7 @@ import numpy as np
 
 from ngcart.fem.setups import MeshOptions
 from ngcart.io.errors import SolverError
-from ngcart.loop.forward import ForwardModel
+from ngcart.loop.forward import ForwardModel, SettledSets
 from ngcart.physics.model import Biphasic
 
 
@@ -59,6 +59,8 @@ class ForwardBank:
         #: where the runs are solved (ngcart.loop.executor; None: in this process)
         self.executor = executor
         self._models: dict = {}
+        #: the adaptive runs' settled contact sets, shared by every structure (one mesh)
+        self.settled = SettledSets()
         self._parent: ForwardBank | None = None
         self._indices: tuple = ()
 
@@ -72,7 +74,7 @@ class ForwardBank:
                 self._fix_mesh(model)
                 fm = ForwardModel(self.experiment, model, self.options, rtol=self.rtol,
                                   newton_tol=self.newton_tol, jit=self.jit, executor=self.executor,
-                                  journal=self.journal)
+                                  journal=self.journal, settled=self.settled)
             self._models[key] = fm
         return self._models[key]
 
@@ -99,6 +101,7 @@ class ForwardBank:
                           newton_tol=root.newton_tol, jit=root.jit, resolution=root.resolution,
                           executor=root.executor, journal=root.journal)
         sub._parent, sub._indices = root, indices
+        sub.settled = root.settled
         return sub
 
     def __len__(self):

@@ -1,19 +1,22 @@
-"""A replayed time grid of the indenter follows the contact history of the run that made it
-(ngcart.fem.stepper.integrate ``settled``; ngcart.loop.forward.SettledSets): every step starts
-from, and accepts, the active set that run's step settled on, so a perturbed run of a
-difference quotient needs no active-set update and differs from the base only by the parameter.
+"""A replayed time grid of the indenter can follow the contact history of the run that made it
+(ngcart.fem.stepper.integrate ``settled``; ngcart.loop.forward.SettledSets; ``follow=True``, what
+difference quotients use): every step starts from, and accepts, the active set that run's step
+settled on, so a perturbed run needs no active-set update and differs from the base only by
+the parameter.
 
 Tolerances: the replay at the base's own values reproduces the base to 1e-8 relative (Newton's
-tolerance 1e-10 on a different iteration path); a difference quotient with and without the
-settled sets agree to 1e-4 relative (both are the same derivative when neither path crosses a
-switch point)."""
+tolerance 1e-10 on another iteration path).  On a grid where a receding-edge point sits at its
+switch (2 and 5 s indentation with withdrawal, fibrils, h 1 mm), the forward difference
+(relative step 1e-6) that follows the settled sets agrees with the tangent-linear derivative
+to 1e-3 of its largest value (measured 9e-5 for E, 1.4e-4 for k0); the plain replay settled that
+point the other way in the perturbed run and was wrong by a factor of 166 (2026-12-24)."""
 import dataclasses
 
 import numpy as np
 import pytest
 
 from ngcart.fem.setups import MeshOptions
-from ngcart.loop.forward import ForwardModel, SettledSets
+from ngcart.loop.forward import ForwardModel
 from ngcart.physics.model import Biphasic
 from ngcart.verification.hidden import indentation_available, indentation_experiment
 
@@ -31,16 +34,26 @@ def test_a_replayed_indenter_grid_starts_every_step_from_its_settled_set():
     assert traj.settled is not None and len(traj.settled) == steps
     assert fm.settled.get(exp.runs[0], fm.grids[0]) is traj.settled
     prob = fm.problem
-    same = fm.predict({}, adapt=False)[0]
+    same = fm.predict({}, adapt=False, follow=True)[0]
     assert prob.stats["replayed_sets"] == steps and prob.stats["active_set_updates"] == 0
     np.testing.assert_allclose(same, base, rtol=1e-8, atol=1e-10 * np.max(np.abs(base)))
-    h = 1e-6
-    with_sets = (fm.predict({"E": 0.5 * (1 + h)}, adapt=False)[0] - base) / h
-    fm.model.set(E=0.5)
-    fm.settled = SettledSets()                      # the same replay without them
-    without = (fm.predict({"E": 0.5 * (1 + h)}, adapt=False)[0] - base) / h
+    fm.predict({}, adapt=False)                    # a plain replay does not follow them
     assert prob.stats["replayed_sets"] == 0
-    np.testing.assert_allclose(with_sets, without, rtol=1e-4, atol=1e-4 * np.max(np.abs(without)))
-    # a grid of another run is not mistaken for this one's
-    other = dataclasses.replace(exp.runs[0], name="another run")
+    other = dataclasses.replace(exp.runs[0], name="another run")   # nor another run's grid
     assert fm.settled.get(other, fm.grids[0]) is None
+
+
+def test_a_difference_quotient_that_follows_the_settled_sets_is_the_derivative():
+    exp = indentation_experiment((2.0, 5.0), hold=10.0, unload=True)
+    fm = ForwardModel(exp, Biphasic("small", ("fibrils",), E=0.5, k0=0.02, K=3.5),
+                      MeshOptions(order=1, maxh=1.0), rtol=1e-3)
+    # the base and its tangent-linear derivative from one adaptive run, whose grid and settled
+    # sets the perturbed runs replay
+    base, tangent = fm.tangent_jacobian(dict(fm.model.values), ("E", "k0"), adapt=True)
+    T = np.vstack(tangent)
+    for j, name in enumerate(("E", "k0")):
+        v = fm.model.values[name]
+        pert = fm.predict({name: v * (1 + 1e-6)}, adapt=False, follow=True)
+        fm.model.set(**{name: v})
+        fd = np.concatenate([(a - b) / (v * 1e-6) for a, b in zip(pert, base)])
+        assert np.max(np.abs(fd - T[:, j])) < 1e-3 * np.max(np.abs(T[:, j])), name

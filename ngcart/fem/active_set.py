@@ -184,7 +184,7 @@ class ActiveSetNewton(Newton):
         return self._inv[1] if self._inv is not None else None
 
     # -- iteration --------------------------------------------------------------------------
-    def _inner(self, free, scales) -> NewtonReport:
+    def _inner(self, free, scales, *, reselect: bool = True) -> NewtonReport:
         """Chord iterations with the natural monotonicity test (Deuflhard): after the update
         x <- x - alpha du the next correction du' = J^-1 r(x) with the same factorised J is
         computed at once; theta = |du'|/|du| is the contraction.  theta < 1 accepts the update
@@ -196,6 +196,7 @@ class ActiveSetNewton(Newton):
         (semi-smooth Newton; Deuflhard's damping is meant for a smooth nonlinearity).  The
         first iteration of a step reuses the last step's factorisation when the step
         coefficient, the frozen set and the parameters are the same (:meth:`_tangent_key`).
+        ``reselect`` False keeps the frozen set throughout (a seeded set, see :meth:`solve`).
         Converged when the correction just applied was below tol, or
         when the one about to be applied is below tol (it is applied without a new residual:
         with contraction theta the error left is ~ theta |du'| < tol)."""
@@ -293,7 +294,8 @@ class ActiveSetNewton(Newton):
             # receding contact edge and its seal flipping each other): the set is then kept
             # and the iteration goes on smoothly, and the outer loop judges the result
             refresh = theta > self.RHO_REFRESH or alpha < 1.0
-            changed = corr > self.SSN_SWITCH and not cycling and prob.reselect_active_set()
+            changed = (reselect and corr > self.SSN_SWITCH and not cycling
+                       and prob.reselect_active_set())
             if changed:
                 sig = prob.frozen_active_set.tobytes()
                 cycling = sig in visited
@@ -312,7 +314,8 @@ class ActiveSetNewton(Newton):
               start_set=None) -> NewtonReport:
         """Solve the step; ``start_set``: the :class:`ngcart.fem.contact.SettledSet` of this
         step in an earlier run on the same time grid, frozen first instead of the predictor's
-        set and accepted at the violation that run accepted it at (a replayed grid then follows
+        set, solved with it kept frozen, and accepted at the violation that run accepted it at
+        (else the outer loop goes on from that solution; a replayed grid then follows
         its run's contact history: the perturbed runs of a difference quotient differ from the
         base only by the parameter, not by a switch point settled another way).  The report's
         ``settled`` is the set this step settled on."""
@@ -325,7 +328,9 @@ class ActiveSetNewton(Newton):
         seen = {frozen.tobytes()}
         best = None
         for k in range(self.max_updates + 1):
-            rep = self._inner(free, scales)
+            # a seeded set is solved as it is first (the semi-smooth phase would replace it
+            # from the predictor's iterates before its own solution is known)
+            rep = self._inner(free, scales, reselect=not (seeded and k == 0))
             total.iterations += rep.iterations
             total.residuals += rep.residuals
             total.corrections += rep.corrections
@@ -353,7 +358,9 @@ class ActiveSetNewton(Newton):
             prob.freeze_active_set()
         if best is not None and best[0] <= 100 * prob.contact_tol:
             prob.gf.vec.FV().NumPy()[:] = best[1]
-            prob.freeze_active_set()
+            # frozen again as that state was solved with (not as it would re-select): the
+            # step's tangent (sensitivities, the next step's chord) must be that state's
+            prob.seed_active_set(best[2])
             prob.stats["degenerate_accepts"] += 1
             total.converged = True
             total.settled = best[2]

@@ -149,11 +149,13 @@ class ForwardModel:
         return out
 
     # -- evaluation ------------------------------------------------------------------------
-    def simulate(self, values: dict | None = None, *, adapt: bool = True) -> list:
-        """Run every run; adapt=False replays the stored time grids (same steps as before)."""
+    def simulate(self, values: dict | None = None, *, adapt: bool = True, follow: bool = False) -> list:
+        """Run every run; adapt=False replays the stored time grids (same steps as before),
+        ``follow`` also the contact active sets their adaptive runs settled on (the perturbed
+        runs of a difference quotient: :class:`SettledSets`)."""
         if values:
             self.model.set(**values)
-        out = [traj for traj, _, _ in self._solve_all(adapt, None)]
+        out = [traj for traj, _, _ in self._solve_all(adapt, None, follow)]
         self.evaluations += 1
         return out
 
@@ -242,13 +244,13 @@ class ForwardModel:
             self.model.set(**values)
         return out
 
-    def _solve_all(self, adapt: bool, names) -> list:
+    def _solve_all(self, adapt: bool, names, follow: bool = False) -> list:
         """solve_run of every run, here or on the remote workers (same results); with a journal,
         the solves it holds are read back instead (ngcart.loop.journal)."""
         grids = [None if (adapt or g is None) else g for g in self.grids]
         n = len(self.experiment.runs)
         if self._ahead and names is None and all(g is not None for g in grids):
-            done = self._ahead.pop(self._ahead_key(), None)
+            done = self._ahead.pop(self._ahead_key(follow), None)
             if isinstance(done, Exception):
                 raise done
             if done is not None:
@@ -262,7 +264,7 @@ class ForwardModel:
                     for i, run in enumerate(self.experiment.runs)]
             out = [self.journal.get(k) for k in keys]
         todo = [i for i in range(n) if out[i] is None]
-        sets = self.settled_sets(grids)
+        sets = self.settled_sets(grids) if follow else [None] * n
         if todo and self.remote is None:
             for i in todo:
                 out[i] = self.solve_run(i, grids[i], names, sets[i])
@@ -288,10 +290,11 @@ class ForwardModel:
         """Forget the solves done ahead that were not read back."""
         self._ahead.clear()
 
-    def _ahead_key(self) -> tuple:
-        """What a replayed solve depends on here: the model's values and the grids."""
+    def _ahead_key(self, follow: bool) -> tuple:
+        """What a replayed solve depends on here: the model's values, the grids, whether it
+        follows their settled active sets."""
         return (tuple(sorted(self.model.values.items())),
-                tuple(hash(np.asarray(g).tobytes()) for g in self.grids))
+                tuple(hash(np.asarray(g).tobytes()) for g in self.grids), follow)
 
     def _setup(self) -> str:
         """What every solve depends on besides its run and values (the journal's key)."""
@@ -303,9 +306,9 @@ class ForwardModel:
     def _observe(self, traj, i):
         return self._observe_curve(traj, traj.force if self.observable == "force" else traj.delta, i)
 
-    def predict(self, values: dict | None = None, *, adapt: bool = True) -> list:
-        """Predicted observable per run at its sample times."""
-        trajs = self.simulate(values, adapt=adapt)
+    def predict(self, values: dict | None = None, *, adapt: bool = True, follow: bool = False) -> list:
+        """Predicted observable per run at its sample times (``adapt``, ``follow``: :meth:`simulate`)."""
+        trajs = self.simulate(values, adapt=adapt, follow=follow)
         return [self._observe(tr, i) for i, tr in enumerate(trajs)]
 
     def tangent_supported(self) -> bool:
@@ -362,7 +365,7 @@ class ForwardModel:
             step = rel_step * (1.0 if is_log else max(abs(v0), 1e-12))
             def at(s):
                 v = v0 * np.exp(s) if is_log else v0 + s
-                return self.predict(dict(values, **{name: v}), adapt=False)
+                return self.predict(dict(values, **{name: v}), adapt=False, follow=True)
             plus = at(step)
             if central:
                 minus = at(-step)
@@ -378,7 +381,7 @@ class ForwardModel:
 def solve_ahead(requests) -> int:
     """Solve the replayed runs of every (forward model, values) of ``requests`` -- each on its
     model's current grids -- as one batch of executor tasks, kept for :meth:`ForwardModel.predict`
-    ``(values, adapt=False)`` to read back (a solve that failed raises its error there).  Runs of
+    ``(values, adapt=False, follow=True)`` to read back (a solve that failed raises its error there).  Runs of
     different requests fill the workers together, where solving each request on its own would
     wait for its longest run.  Only forward models whose runs are solved remotely, all on one
     executor; returns the number of requests solved ahead.  The results are the solves' own
@@ -392,7 +395,7 @@ def solve_ahead(requests) -> int:
         old = dict(fm.model.values)
         fm.model.set(**values)
         full = dict(fm.model.values)
-        key = fm._ahead_key()
+        key = fm._ahead_key(True)
         fm.model.set(**old)
         if key in fm._ahead:
             continue

@@ -368,7 +368,7 @@ def _quadratic_column(fm, values, name, prm, base, jac, j):
     null = values[name]
     if null + h > prm.bounds[1]:
         h = -h
-    pert = fm.predict(dict(values, **{name: null + h}), adapt=False)
+    pert = fm.predict(dict(values, **{name: null + h}), adapt=False, follow=True)
     fm.model.set(**values)
     for i, (p, b) in enumerate(zip(pert, base)):
         jac[i][:, j] = (p - b) / (h * h)
@@ -458,7 +458,7 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=No
     try:
         if move.blend:
             # d/d lambda of f + lambda (f_new - f): the matched new form's prediction minus the fit's
-            new = fm.predict(values, adapt=False)
+            new = fm.predict(values, adapt=False, follow=True)
             jac = [(a - b)[:, None] for a, b in zip(new, fit.prediction)]
             base, dv = fit.prediction, np.ones(1)
         else:
@@ -466,7 +466,7 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=No
             space = Space(move.tested, params, values, linear=True)
             # the null reproduces the fitted model, so the fit's prediction (same grids) is the base
             # of the difference quotient; check_null replays the null to verify that (one more run)
-            base = fm.predict(values, adapt=False) if check_null else fit.prediction
+            base = fm.predict(values, adapt=False, follow=True) if check_null else fit.prediction
             dv = space.dvalue_dtheta(values)
             linear_names = [n for n in move.tested if params[n].null_order != 2]
             fitted = fit.bank.get(fit.kinematics, fit.effects, fit.options)
@@ -493,7 +493,7 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=No
                     if log:
                         log(f"move {move.name}: on the fit's time grids: {e}; again with the steps halved")
                     fm.grids = [None if g is None else halved(g) for g in fit.grids]
-                    finer = fm.predict(values, adapt=False)
+                    finer = fm.predict(values, adapt=False, follow=True)
                     _, jac = _difference_quotients(fm, values, space, params, move, finer, log)
             for j, name in enumerate(move.tested):
                 if params[name].null_order == 2:

@@ -175,7 +175,7 @@ def fd_jacobian(fm: ForwardModel, values: dict, space: Space, *, base=None, rel_
         def at(s):
             th = theta0.copy()
             th[j] += s
-            return fm.predict(dict(values, **space.values(th)), adapt=False)
+            return fm.predict(dict(values, **space.values(th)), adapt=False, follow=True)
 
         cols = None
         for sign in signs:

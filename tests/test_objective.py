@@ -24,7 +24,7 @@ class Decay:
         self.fail, self.calls = fail, 0
         self.grids = [None, None]
 
-    def predict(self, values, adapt=True):
+    def predict(self, values, adapt=True, follow=False):
         self.calls += 1
         if self.fail is not None and self.fail(values):
             raise SolverError("injected")
@@ -209,7 +209,7 @@ class Gridded(Decay):
         super().__init__(fail)
         self.adapted = []
 
-    def predict(self, values, adapt=True):
+    def predict(self, values, adapt=True, follow=False):
         self.adapted.append(adapt)
         if adapt:
             self.grids = [T.copy(), T.copy()]

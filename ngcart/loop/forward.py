@@ -48,9 +48,11 @@ class SettledSets:
     (:attr:`ngcart.fem.stepper.Trajectory.settled`), per run and time grid: a replay of such a
     grid starts every step from its run's set (:func:`ngcart.fem.stepper.integrate`), so the
     perturbed runs of a difference quotient follow the base run's contact history.  One store
-    serves every forward model of a bank (one mesh); the last ``size`` grids are kept."""
+    serves every forward model of a bank (one mesh); the last ``size`` run grids are kept (a
+    fit's end point may be a kept point several evaluations old: ngcart.loop.objective.POINTS
+    evaluations of up to 8 runs; ~0.5 MB per run grid of 250 steps on the indenter's meshes)."""
 
-    def __init__(self, size: int = 16):
+    def __init__(self, size: int = 48):
         from collections import OrderedDict
         self.size, self._sets = size, OrderedDict()
 

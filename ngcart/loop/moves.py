@@ -501,7 +501,7 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=No
     except SolverError as e:
         if log:
             log(f"move {move.name}: not scored: {e}")
-        return failed(f"not scored: the solver failed ({e})")
+        return failed(f"the solver failed ({e})")
     mismatch = (float(np.max(np.abs(np.concatenate(base) - np.concatenate(fit.prediction)))) / fit.noise
                 if check_null and not move.blend else None)
     Jpsi = np.vstack(jac) / fit.noise

@@ -68,6 +68,9 @@ PENALTY_FACTOR = {"lagrange": 1.0, "penalty": 100.0}
 #: accepted violation of the contact conditions at a node sitting at the switch (relative)
 CONTACT_TOL = 1e-5
 CONTACTS = ("lagrange", "penalty")
+#: the contact solver's counters per run: set updates, accepts at a switch, steps that took a
+#: replayed run's settled set
+CONTACT_STATS = {"active_set_updates": 0, "degenerate_accepts": 0, "replayed_sets": 0}
 #: implicit: sealed on the contact set of the step; predicted: on the predicted contact set;
 #: none: no switching (the top drains under the indenter too; for comparison only)
 SEALS = ("implicit", "predicted", "none")
@@ -138,7 +141,7 @@ class CylinderContact:
         self._lobatto_xy = self._surface_points(lobatto_points(self.order + 1)[0], unique=True)
         self._seal_xy = self._surface_points(np.array([p[0] for p in seep_rule.points]),
                                              unique=False)
-        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0, "replayed_sets": 0}
+        self.stats = dict(CONTACT_STATS)
 
     @property
     def _surface_dofs(self) -> np.ndarray:
@@ -182,7 +185,7 @@ class CylinderContact:
         self.state_seal.vec[:] = 0.0
         self.xc.Set(self.path(0.0))
         self.eps.Set(self._penalty_value())
-        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0, "replayed_sets": 0}
+        self.stats = dict(CONTACT_STATS)
 
     def _contact_state(self) -> dict:
         return {"act": self.state_act.vec.FV().NumPy().copy(),
@@ -194,8 +197,7 @@ class CylinderContact:
         self.state_seal.vec.FV().NumPy()[:] = state["seal"]
         self.xc.Set(float(state["xc"]))
         self.eps.Set(float(state["eps"]))
-        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0, "replayed_sets": 0,
-                      **state["stats"]}
+        self.stats = {**CONTACT_STATS, **state["stats"]}
 
     # -- geometry of the contact ------------------------------------------------------------
     def _penalty_value(self) -> float:

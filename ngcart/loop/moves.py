@@ -428,15 +428,20 @@ def halved(grid) -> np.ndarray:
     return out
 
 
-def _difference_quotients(fm, values, space, params, move, base, log):
-    """(base, per-run d prediction / d theta of ``move.tested``) by differences on ``fm``'s
-    grids from ``base``: forward differences for the linear parameters, the second-order
-    column for those with ``null_order`` 2 (:func:`_quadratic_column`)."""
-    _, jac = fd_jacobian(fm, values, space, base=base, log=log)
+def _quadratic_columns(fm, values, params, move, base, jac) -> None:
+    """The second-order column (:func:`_quadratic_column`) of every tested parameter with
+    ``null_order`` 2, written into ``jac``."""
     for j, name in enumerate(move.tested):
         if params[name].null_order == 2:
             _quadratic_column(fm, values, name, params[name], base, jac, j)
-    return base, jac
+
+
+def _difference_quotients(fm, values, space, params, move, base, log) -> list:
+    """Per-run d prediction / d theta of ``move.tested`` by differences on ``fm``'s grids from
+    ``base``: forward differences, and the second-order columns where ``null_order`` is 2."""
+    _, jac = fd_jacobian(fm, values, space, base=base, log=log)
+    _quadratic_columns(fm, values, params, move, base, jac)
+    return jac
 
 
 def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=None) -> Candidate:
@@ -480,12 +485,10 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=No
                     j = move.tested.index(tested)
                     for i, c in enumerate(cols):
                         jac[i][:, j] = c[:, k] * dv[j]
-                for j, name in enumerate(move.tested):
-                    if params[name].null_order == 2:
-                        _quadratic_column(fm, values, name, params[name], base, jac, j)
+                _quadratic_columns(fm, values, params, move, base, jac)
             else:
                 try:
-                    base, jac = _difference_quotients(fm, values, space, params, move, base, log)
+                    jac = _difference_quotients(fm, values, space, params, move, base, log)
                 except SolverError as e:
                     # a perturbed run the fit's grids do not carry (e.g. an active set that
                     # settles on the fit's steps but not 1e-6 away): again with every step
@@ -494,7 +497,7 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=No
                         log(f"move {move.name}: on the fit's time grids: {e}; again with the steps halved")
                     fm.grids = [None if g is None else halved(g) for g in fit.grids]
                     finer = fm.predict(values, adapt=False, follow=True)
-                    _, jac = _difference_quotients(fm, values, space, params, move, finer, log)
+                    jac = _difference_quotients(fm, values, space, params, move, finer, log)
             for j, name in enumerate(move.tested):
                 if params[name].null_order == 2:
                     dv[j] = 1.0

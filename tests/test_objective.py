@@ -96,7 +96,7 @@ def test_covariance_of_a_linear_model():
 class TangentDecay(Decay):
     """Decay with tangent-linear sensitivities (d prediction / d value, exact), as the FEM gives."""
 
-    def tangent_jacobian(self, values, names, adapt=True):
+    def tangent_jacobian(self, values, names, adapt=True, follow=False):
         self.calls += 1
         a, b = values["a"], values["b"]
         e = np.exp(-T / b)

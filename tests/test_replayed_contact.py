@@ -57,3 +57,41 @@ def test_a_difference_quotient_that_follows_the_settled_sets_is_the_derivative()
         fm.model.set(**{name: v})
         fd = np.concatenate([(a - b) / (v * 1e-6) for a, b in zip(pert, base)])
         assert np.max(np.abs(fd - T[:, j])) < 1e-3 * np.max(np.abs(T[:, j])), name
+
+
+def test_a_tangent_linear_replay_cuts_a_grid_step_that_cycles_and_stays_on_the_grid(monkeypatch):
+    """A fit's trial point 2 % from the grid's (E 0.5 -> 0.51; 2 of 7 such points in E failed so,
+    measured 2026-12-25): the replay's step at the withdrawal's end cycles in the active set. With
+    GRID_CUTBACKS the tangent-linear replay cuts that step and keeps every grid point; it agrees
+    with an adaptive run at those values to 2e-3 of the peak force (both at rtol 1e-3; measured
+    1.7e-3), and its sensitivities with the adaptive run's to 0.25 of each column's peak (measured
+    0.021, 0.10, 0.034 for E, k0, K: in the range of plain replays that need no cut, at E 0.505
+    and 0.515: 0.03, 0.09, 0.03 and 0.03, 0.20, 0.07 -- sensitivities on another grid, compared
+    by interpolation across the withdrawal's kinks).  Without cutbacks the same replay fails."""
+    from ngcart.io.errors import SolverError
+    from ngcart.loop import forward
+    exp = indentation_experiment((2.0, 5.0), hold=10.0, unload=True)
+    fm = ForwardModel(exp, Biphasic("small", ("fibrils",), E=0.5, k0=0.02, K=3.5),
+                      MeshOptions(order=1, maxh=1.0), rtol=1e-3)
+    names = ("E", "k0", "K")
+    fm.tangent_jacobian(dict(fm.model.values), names, adapt=True)
+    grids = [g.copy() for g in fm.grids]
+    trial = dict(E=0.51, k0=0.02, K=3.5)
+    monkeypatch.setattr(forward, "GRID_CUTBACKS", 0)
+    with pytest.raises(SolverError, match="active set did not settle"):
+        fm.tangent_jacobian(trial, names, adapt=False, follow=True)
+    monkeypatch.setattr(forward, "GRID_CUTBACKS", 3)
+    pred, jac = fm.tangent_jacobian(trial, names, adapt=False, follow=True)
+    cut = [len(tr.time) - len(g) for tr, g in zip(fm.trajectories, grids)]
+    assert max(cut) > 0 and all(np.all(np.isin(g, tr.time)) for tr, g in zip(fm.trajectories, grids))
+    assert all(np.array_equal(a, g) for a, g in zip(fm.grids, grids))     # the grid is still the base's
+    times = [tr.time for tr in fm.trajectories]
+    ref, rjac = fm.tangent_jacobian(trial, names, adapt=True)
+    # without data the outputs are at each run's own steps: compared on the replay's
+    on = [np.interp(t, tr.time, r) for t, tr, r in zip(times, fm.trajectories, ref)]
+    peak = max(np.max(np.abs(r)) for r in ref)
+    assert max(np.max(np.abs(a - b)) for a, b in zip(pred, on)) < 2e-3 * peak
+    for j, n in enumerate(names):
+        col = [np.interp(t, tr.time, r[:, j]) for t, tr, r in zip(times, fm.trajectories, rjac)]
+        scale = max(np.max(np.abs(c)) for c in col)
+        assert max(np.max(np.abs(a[:, j] - c)) for a, c in zip(jac, col)) < 0.25 * scale, n

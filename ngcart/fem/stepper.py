@@ -166,7 +166,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
               order: int = 2, dt0: float | None = None, dt_max: float | None = None,
               newton_tol: float = NEWTON_TOL, max_cutbacks: int = 8, scales: dict | None = None,
               progress=None, on_step=None, times=None, tangent=None, checkpoint=None,
-              resume=None, record=None, replay=None, settled=None) -> Trajectory:
+              resume=None, record=None, replay=None, settled=None, grid_cutbacks: int = 0) -> Trajectory:
     """Integrate ``problem`` over ``history`` (a :class:`ngcart.experiment.protocol.LoadHistory`).
 
     control: "displacement" (history gives delta(t), mm) or "force" (history gives F(t) of the
@@ -188,6 +188,11 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     (:class:`ngcart.fem.tangent.NullReplay`).
     settled: with ``times``, the :attr:`Trajectory.settled` of the run that made the grid: each
     step's contact active set starts from (and is accepted at the violation of) that run's.
+    grid_cutbacks: with ``times``, a grid step whose Newton solve fails is cut back by 4 up to this
+    many times and the rest of it taken in further steps (the grid's points are all kept); 0: it
+    raises.  Only where the sensitivities come from the same run (a tangent-linear replay): a
+    difference quotient between runs with and without such substeps would difference their time
+    errors.
     """
     if control not in ("displacement", "force"):
         raise ValueError(f"control must be 'displacement' or 'force', not {control!r}")
@@ -220,6 +225,9 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         raise ValueError("replay needs its time grid (times) and a tangent, one state per step")
     if settled is not None and (grid is None or len(settled) != len(grid) - 1):
         raise ValueError("settled active sets need their time grid (times), one per step")
+    if grid_cutbacks and (grid is None or replay is not None or record is not None):
+        raise ValueError("grid_cutbacks need a replayed time grid (times) without record or replay")
+    gi = 0                      # on a grid: the index of the grid point at or before t
     sets = []                   # the active set each accepted step settled on
     if resume is not None:
         if grid is not None or tangent is not None:
@@ -245,10 +253,10 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             if h < nb - t < 1.5 * h:                # avoid a sliver step before the breakpoint
                 h = (nb - t) / 2
         else:
-            h = grid[st.steps + 1] - t
+            h = grid[gi + 1] - t
         q = 1 if len(st.seg_ts) < 3 else order
         inverse = None                  # the replayed step's tangent (else Newton's last one)
-        for cut in range(max_cutbacks + 1 if grid is None else 1):
+        for cut in range(max_cutbacks + 1 if grid is None else grid_cutbacks + 1):
             tn = t + h
             theta, c1, c2 = _bdf(q, h, st.dt_prev)
             problem.theta.Set(theta)
@@ -273,8 +281,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
                 rep = NewtonReport(converged=True)
                 break
             kw = newton_kw
-            if settled is not None and settled[st.steps] is not None:
-                kw = dict(newton_kw, start_set=settled[st.steps])
+            if settled is not None and settled[gi] is not None:
+                kw = dict(newton_kw, start_set=settled[gi])
             try:
                 rep = newton.solve(free, scales=scales["blocks"], key=key, **kw)
             except LINEAR_SOLVER_ERRORS as e:   # e.g. a singular matrix in the factorisation
@@ -323,8 +331,9 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             on_step(problem, t)
         if progress is not None:
             progress(t, t_end, st.steps)
-        if grid is not None:
-            st.t = t = grid[st.steps]
+        if grid is not None and tn >= grid[gi + 1] - 1e-12 * max(1.0, abs(grid[gi + 1])):
+            gi += 1
+            st.t = t = grid[gi]
         if abs(t - nb) <= 1e-12 * max(1.0, nb):
             st.t = t = nb
             st.restart(t, x, obs)

@@ -43,6 +43,12 @@ def interpolate_segments(t, y, ts, breakpoints) -> np.ndarray:
     return out
 
 
+#: a tangent-linear replay cuts a grid step whose Newton solve fails back by 4 up to this many
+#: times (ForwardModel.solve_run): at a receding contact edge a parameter change of a few per cent
+#: makes a step of the base run's grid cycle in the active set, which a shorter step resolves
+GRID_CUTBACKS = 3
+
+
 class SettledSets:
     """The contact active sets the steps of the latest adaptive runs settled on
     (:attr:`ngcart.fem.stepper.Trajectory.settled`), per run and time grid: a replay of such a
@@ -165,7 +171,9 @@ class ForwardModel:
         """(trajectory, observable at the sample times, Jacobian or None) of run ``i`` at the
         model's current values: ``grid`` replays a time grid (None adapts) from the active sets
         ``settled`` of its steps (if any), ``names`` adds the tangent-linear sensitivities to
-        those parameters.  Stores the grid and trajectory."""
+        those parameters; such a replay may cut a grid step its Newton solve fails on
+        (GRID_CUTBACKS, :func:`ngcart.fem.stepper.integrate`), a replay without them -- the
+        perturbed run of a difference quotient -- may not.  Stores the grid and trajectory."""
         tl = None
         if names is not None:
             from ngcart.fem.tangent import TangentLinear
@@ -173,7 +181,8 @@ class ForwardModel:
             if names not in self._tangents:
                 self._tangents[names] = TangentLinear(self.problem, names)
             tl = self._tangents[names]
-        traj = self._integrate(i, grid, tl, settled=settled if grid is not None else None)
+        cut = GRID_CUTBACKS if grid is not None and tl is not None else 0
+        traj = self._integrate(i, grid, tl, settled=settled if grid is not None else None, grid_cutbacks=cut)
         if grid is None:
             self.grids[i] = traj.time
         self.trajectories[i] = traj
@@ -322,15 +331,16 @@ class ForwardModel:
         # effects without residual hooks need no built problem to answer
         return supported(self.model) or supported(self.model, self.problem.fc)
 
-    def tangent_jacobian(self, values: dict, names, *, adapt: bool = True):
+    def tangent_jacobian(self, values: dict, names, *, adapt: bool = True, follow: bool = False):
         """(prediction, [d prediction_i / d value]) by tangent-linear sensitivities.
 
         One forward run; per step and parameter one extra residual-derivative evaluation and one
         back-substitution with the step's factorised tangent (ngcart.fem.tangent).  The
-        sensitivity curves are interpolated to the sample times like the prediction.
+        sensitivity curves are interpolated to the sample times like the prediction.  ``adapt``,
+        ``follow``: :meth:`simulate`.
         """
         self.model.set(**values)
-        out = self._solve_all(adapt, tuple(names))
+        out = self._solve_all(adapt, tuple(names), follow)
         self.evaluations += 1
         return [p for _, p, _ in out], [j for _, _, j in out]
 

@@ -63,6 +63,8 @@ POINTS = 6
 GAIN_TOL = 0.01
 #: ... and the span in theta (relative change of the values) within which its fits replay a grid
 GRID_SPAN = 0.05
+#: a replayed grid starts each step from the contact active set its adaptive run settled on
+FOLLOW = True
 
 
 @dataclass(eq=False)
@@ -137,7 +139,8 @@ class Objective:
     grid_span: see the module doc."""
 
     def __init__(self, fm, space, fixed: dict, measured, sigma: float, *, tangent: bool,
-                 update: ExactJacobian | None = None, note=None, log=None, grid_span: float | None = None):
+                 update: ExactJacobian | None = None, note=None, log=None, grid_span: float | None = None,
+                 follow: bool | None = None):
         self.fm, self.space, self.fixed = fm, space, dict(fixed)
         self.sigma, self.tangent = sigma, tangent
         self.update = update if update is not None else ExactJacobian()
@@ -159,6 +162,7 @@ class Objective:
         self.grid_at = None          # theta of the adaptive run that made fm.grids
         self.replayed = 0            # evaluations that replayed a grid
         self.replay_failures = 0     # replays the solver failed on (then adapted)
+        self.follow = FOLLOW if follow is None else follow   # replays follow the settled active sets
 
     # -- what a fit reads -----------------------------------------------------------------------
     def values(self, theta) -> dict:
@@ -228,10 +232,10 @@ class Objective:
             warnings.simplefilter("always", UnphysicalStateWarning)
             if self.tangent:          # prediction and Jacobian in one run
                 pred, jac, _ = sensitivities(self.fm, self.values(theta), self.space,
-                                             method="tangent", adapt=adapt)
+                                             method="tangent", adapt=adapt, follow=self.follow)
                 self._jac = {theta.tobytes(): np.vstack(jac) / self.sigma}
             else:
-                pred = self.fm.predict(self.values(theta), adapt=adapt)
+                pred = self.fm.predict(self.values(theta), adapt=adapt, follow=self.follow)
         unphysical = [str(w.message) for w in caught
                       if issubclass(w.category, UnphysicalStateWarning)]
         for w in caught:

@@ -221,18 +221,20 @@ def fd_points(values: dict, space: Space, *, rel_step: float = 1e-6) -> list[dic
 
 
 def sensitivities(fm: ForwardModel, values: dict, space: Space, *, method: str = "auto",
-                  adapt: bool = True, base=None, rel_step: float = 1e-6, log=None):
+                  adapt: bool = True, follow: bool = False, base=None, rel_step: float = 1e-6,
+                  log=None):
     """(prediction, per-run d prediction / d theta, method used).
 
     method: "tangent", "fd" or "auto" (tangent-linear when the model supports it).  adapt: the
-    tangent run adapts its grid (else it replays ``fm.grids``); ``base``: see fd_jacobian.
+    tangent run adapts its grid (else it replays ``fm.grids``, ``follow``ing the contact active
+    sets they settled on: ForwardModel.simulate); ``base``: see fd_jacobian.
     """
     values = dict(fm.model.values, **values)
     if method == "tangent" or (method == "auto" and fm.tangent_supported()):
-        pred, jac = fm.tangent_jacobian(values, space.names, adapt=adapt)
+        pred, jac = fm.tangent_jacobian(values, space.names, adapt=adapt, follow=follow)
         dv = space.dvalue_dtheta(values)
         return pred, [j * dv for j in jac], "tangent-linear"
     if base is None and not adapt:
-        base = fm.predict(values, adapt=False)
+        base = fm.predict(values, adapt=False, follow=follow)
     pred, jac = fd_jacobian(fm, values, space, base=base, rel_step=rel_step, log=log)
     return pred, jac, "finite differences"

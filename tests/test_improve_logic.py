@@ -140,8 +140,9 @@ def world(monkeypatch, outcomes, first, held=None, first_verdict="missing-effect
         verdict = outcomes[fit.effects[-1]][2]
         return Diag(verdict, systematic=verdict == "discrepancy")
 
-    def refit(cur, cand, fit_kw):
+    def refit(cur, cand, fit_kw, hopeless=None):
         w["refits"].append(cand.effect)
+        w.setdefault("hopeless", []).append(hopeless)
         rms = outcomes[cand.effect][0]
         return improve_mod.Trial(cand, Fit(cur.effects + (cand.effect,), cur.free + ("x",) * cand.move.n_new, rms))
 
@@ -153,6 +154,7 @@ def world(monkeypatch, outcomes, first, held=None, first_verdict="missing-effect
         return Gate(ok, reasons)
 
     def held_out(fit, **stop):
+        w.setdefault("held_out", []).append(fit.effects)
         return HeldOut(held[fit.effects[-1] if fit.effects else "base"]) if held else None
 
     monkeypatch.setattr(improve_mod, "leave_one_run_out", held_out)
@@ -278,7 +280,7 @@ def test_a_tie_that_leaves_a_systematic_misfit_is_resolved_one_move_ahead(monkey
             return Diag("discrepancy", [], systematic=True)
         return Diag("noise")
 
-    def refit(cur, cand, fit_kw):
+    def refit(cur, cand, fit_kw, hopeless=None):
         w["refits"].append((cur.effects, cand.effect))
         rms = 0.95 if cand.kind == "raise-order" else (1.80 if cand.effect == "depth_modulus" else 1.81)
         return improve_mod.Trial(cand, Fit(cur.effects + (cand.effect,), cur.free + ("x",), rms))
@@ -313,7 +315,7 @@ def test_a_relaxation_time_in_a_local_basin_is_restarted_before_another_effect_i
 
     refit = improve_mod._refit
 
-    def visco_refit(cur, cand, fit_kw):
+    def visco_refit(cur, cand, fit_kw, hopeless=None):
         t = refit(cur, cand, fit_kw)
         f = Basin(t.fit.effects, t.fit.free + ("tau1",), t.fit.rms_over_noise)
         f.values["tau1"], f.params, f.basin = 7.5, {"tau1": Scan()}, "local"
@@ -365,3 +367,49 @@ def test_a_move_the_mesh_error_rivals_stops_the_loop_without_a_refit(monkeypatch
     assert w["refine"] is not False
     run(base, refine=False)
     assert w["refine"] is False
+
+
+def test_a_contender_far_above_the_best_passing_move_on_aic_gets_no_held_out_fits(monkeypatch):
+    """depth_modulus passes in sample but its AIC is far (> AMBIGUOUS_AIC) above fibrils': it can
+    neither win nor tie, so its leave-one-run-out fits are not run, and the report says why; its
+    refit was told the chi^2 above which it cannot tie (the coarse level's screen)."""
+    w, base = world(monkeypatch, {"fibrils": (0.95, True, "x"), "depth_modulus": (3.0, True, "noise")},
+                    [FIBRILS, DEPTH], held={"base": 14.0, "fibrils": 0.96, "depth_modulus": 2.0})
+    monkeypatch.setattr(improve_mod, "diagnose", lambda fit, **kw: Diag("missing-effect", [FIBRILS, DEPTH],
+                                                                        systematic=True)
+                        if not fit.effects else Diag("noise"))
+    imp = improve_mod.improve(None, fitted=base)
+    assert w["refits"] == ["fibrils", "depth_modulus"]
+    fib_aic = N * 0.95 ** 2 + 2 * 3
+    assert w["hopeless"] == [None, pytest.approx(fib_aic + improve_mod.AMBIGUOUS_AIC - 2 * 3)]
+    assert ("depth_modulus",) not in w["held_out"] and ("fibrils",) in w["held_out"]
+    depth = next(t for t in imp.tried if t.candidate.effect == "depth_modulus")
+    assert depth.held_out is None and "can neither win nor tie" in depth.gate.held_out_skipped
+    assert imp.verdict == "noise" and imp.final.fit.effects == ("fibrils",)
+
+
+def test_a_refit_screened_on_the_coarse_level_is_a_skipped_trial():
+    """_refit: when every start's refit is screened (multilevel.Screened), the trial is skipped
+    with the screen's reason; a start that is not screened is refitted as usual."""
+    from types import SimpleNamespace
+    from ngcart.loop.multilevel import Screened
+    coarse = SimpleNamespace(rms_over_noise=7.8, chi2=29000.0)
+    cand = SimpleNamespace(move=SimpleNamespace(effects=("depth_modulus",), options={}), alternatives=[],
+                           statistic=1.0, start_values=lambda: [{"E": 0.5}])
+    cur = SimpleNamespace(kinematics="small")
+    calls = []
+
+    def screened(fit, spec, alternatives, hopeless):
+        calls.append(hopeless)
+        raise Screened(coarse, 17000.0, hopeless, 20.0)
+    import ngcart.loop.improve as m
+    orig = m.free_after
+    try:
+        m.free_after = lambda fit, move: ("E", "k0", "c1")
+        t = m._refit(cur, cand, screened, 412.0)
+        assert calls == [412.0] and t.fit is None and t.error is None
+        assert "screened on the coarse level" in t.skipped and "17000.0" in t.skipped
+        ok = m._refit(cur, cand, lambda fit, spec, alts, hopeless: SimpleNamespace(chi2=1.0), 412.0)
+        assert ok.fit.chi2 == 1.0 and ok.skipped is None
+    finally:
+        m.free_after = orig

@@ -80,3 +80,27 @@ def test_improve_with_a_coarse_level_gives_the_loops_answer():
     fa, fb = a.final.fit, b.final.fit
     for n in fa.free:
         assert abs(fb.values[n] - fa.values[n]) < 0.2 * fa.stderr[n], n
+
+
+def test_the_screen_bounds_the_fine_chi2_from_below_and_stops_only_a_hopeless_refit(case_and_data):
+    """two_level_refit(hopeless=...): the bound (sqrt(chi^2_coarse) - 2 ||d|| / sigma)^2 is below
+    the fine refit's own chi^2 (here a misfitting spec: E held 16 % low), the refit is stopped
+    (Screened) when the threshold lies below the bound and runs to the fine optimum when not; a
+    coarse level that misleads (2 layers: its optimum is 640 sigma off on the fine level) is never
+    trusted to screen."""
+    from ngcart.loop.multilevel import Screened, two_level_refit
+    from ngcart.physics.modelfile import ModelSpec
+    case, data = case_and_data
+    first = fit(data, base_spec(case), bank=ForwardBank(data, FINE, rtol=FINE_RTOL), noise=0.004)
+    wrong = ModelSpec("small", (), dict(E=0.42, k0=0.03), ("k0",))
+    poor = two_level_refit(first, wrong, coarse=ForwardBank(data, MeshOptions(order=1, layers=2), rtol=5e-3),
+                           hopeless=first.chi2 + 10.0).fine
+    assert poor.rms_over_noise > 2.0
+    coarse = ForwardBank(data, FINE, rtol=3 * FINE_RTOL)       # the time step's error only
+    with pytest.raises(Screened) as e:
+        two_level_refit(first, wrong, coarse=coarse, hopeless=first.chi2 + 10.0)
+    s = e.value
+    assert s.bound > first.chi2 + 10.0 and "screened on the coarse level" in str(s)
+    full = two_level_refit(first, wrong, coarse=coarse, hopeless=s.bound + 1.0).fine
+    assert s.bound <= full.chi2 and full.rms_over_noise > 2.5
+    assert s.coarse.chi2 == pytest.approx(full.chi2, rel=0.5)

@@ -67,13 +67,15 @@ class Gate:
     held_out_only: bool = False           # the held-out criterion is the only one that failed
     serial_correlation: list = field(default_factory=list)   # lag-1 rho per run of the refit's residual
     inflation: float = 1.0                # LR was divided by this (serial correlation)
+    held_out_skipped: str | None = None   # why the held-out check was not run (the loop: no rival)
 
     def to_dict(self) -> dict:
         return {"passed": self.passed, "reasons": list(self.reasons), "held_out_only": self.held_out_only,
                 "likelihood_ratio": {"statistic": self.lr, "dof": self.dof, "one_sided": self.one_sided,
                                      "p_value": self.p_value, "threshold": self.threshold},
                 "z_required": self.z_required, "new_parameters": self.parameters,
-                "held_out_rms_over_noise": {"before": self.held_out_before, "after": self.held_out_after},
+                "held_out_rms_over_noise": {"before": self.held_out_before, "after": self.held_out_after,
+                                            "not_computed": self.held_out_skipped},
                 "serial_correlation": {"lag1_per_run": list(self.serial_correlation),
                                        "lr_divided_by": self.inflation}}
 
@@ -88,6 +90,8 @@ class Gate:
                      f" (LR and z^2 divided by up to {self.inflation:.1f})")
         if self.held_out_after is not None:
             head += f"; held-out rms/noise {self.held_out_before:.3f} -> {self.held_out_after:.3f}"
+        elif self.held_out_skipped:
+            head += f"; held-out not computed ({self.held_out_skipped})"
         if self.passed:
             return head
         verdict = " -> does not predict the held-out runs: " if self.held_out_only else " -> NOT identifiable: "

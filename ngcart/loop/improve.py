@@ -45,7 +45,7 @@ from ngcart.loop.fitting import fit as _fit
 from ngcart.loop.gate import check as gate_check
 from ngcart.loop.meshcheck import Refinement
 from ngcart.loop.moves import free_after
-from ngcart.loop.multilevel import multilevel_fit, two_level_refit
+from ngcart.loop.multilevel import Screened, multilevel_fit, two_level_refit
 from ngcart.loop.objective import GAIN_TOL, GRID_SPAN
 from ngcart.loop.stages import FAR, VERDICTS, Improvement, Stage, Trial
 from ngcart.physics.modelfile import ModelSpec
@@ -81,24 +81,32 @@ def held_out_caveat(held_out) -> str | None:
             "tissue's, so read the parameters as describing these runs, not as extrapolating beyond them")
 
 
-def _refit(cur, cand, refit) -> Trial:
-    """Refit ``cur`` after the scored move ``cand`` (``refit(fit, spec, alternatives)``:
+def _refit(cur, cand, refit, hopeless=None) -> Trial:
+    """Refit ``cur`` after the scored move ``cand`` (``refit(fit, spec, alternatives, hopeless)``:
     :meth:`_Loop.refit`), from its linearised start values (and from the competitive points of
-    its nuisance scan, keeping the lowest chi^2)."""
+    its nuisance scan, keeping the lowest chi^2).  A refit screened on the coarse level
+    (``hopeless``) makes a skipped trial when every start is screened."""
     move = cand.move
     free = free_after(cur, move)
-    best, errors = None, []
+    best, errors, screened = None, [], []
     for c in [cand] + [a for a in cand.alternatives if a.statistic >= MULTISTART * cand.statistic]:
         starts = c.start_values()
         spec = ModelSpec(cur.kinematics, move.effects, starts[0], free, options=move.options)
         try:
-            f = refit(cur, spec, starts[1:])
+            f = refit(cur, spec, starts[1:], hopeless)
+        except Screened as e:
+            screened.append(str(e))
+            continue
         except SolverError as e:
             errors.append(str(e))
             continue
         if best is None or f.chi2 < best.chi2:
             best = f
-    return Trial(cand, best) if best is not None else Trial(cand, error=errors[0])
+    if best is not None:
+        return Trial(cand, best)
+    if screened and not errors:
+        return Trial(cand, skipped=f"{screened[0]}: it cannot tie the best passing move on AIC")
+    return Trial(cand, error=(errors or screened)[0])
 
 
 def _where_summary(dx, limit: int = 4) -> dict:
@@ -142,12 +150,14 @@ class _Loop:
                            + str(d.mesh.error or d.mesh.skipped)))
         return d
 
-    def refit(self, fit, spec, alternatives=()):
+    def refit(self, fit, spec, alternatives=(), hopeless=None):
         """``spec`` fitted to ``fit``'s data: directly, or first on the coarse bank
-        (:func:`ngcart.loop.multilevel.two_level_refit`, the agreement noted)."""
+        (:func:`ngcart.loop.multilevel.two_level_refit`, the agreement noted; raises its
+        ``Screened`` when the fine chi^2 is bound to exceed ``hopeless``)."""
         if self.coarse is not None:
             try:
-                ml = two_level_refit(fit, spec, coarse=self.coarse, alternatives=alternatives, **self.fit_kw)
+                ml = two_level_refit(fit, spec, coarse=self.coarse, alternatives=alternatives,
+                                     hopeless=hopeless, **self.fit_kw)
             except SolverError as e:        # the coarse level fails where the fine one may not
                 self.note(f"  the coarse refit failed ({e}); refitting on the loop's resolution")
             else:
@@ -159,11 +169,16 @@ class _Loop:
         stop = {k: self.fit_kw[k] for k in ("gain_tol", "grid_span") if k in self.fit_kw}
         return leave_one_run_out(fit, **stop) if self.cross_validate else None
 
-    def gate(self, cur: Stage, t: Trial):
-        """The identifiability gate of the refit ``t`` from the stage ``cur`` (module doc)."""
+    def gate(self, cur: Stage, t: Trial, floor: float | None = None):
+        """The identifiability gate of the refit ``t`` from the stage ``cur`` (module doc).
+        ``floor``: the lowest AIC of the moves that passed before it; a refit at least
+        AMBIGUOUS_AIC above it can neither win nor tie, and its held-out fits are not run."""
         cdx, cand = cur.diagnosis, t.candidate
         t.gate = gate_check(cur.fit, t.fit, cand, threshold=cdx.threshold, alpha=self.alpha)
-        if t.gate.passed and self.cross_validate and len(cur.fit.experiment.runs) > 1:
+        if t.gate.passed and floor is not None and t.fit.aic - floor >= AMBIGUOUS_AIC:
+            t.gate.held_out_skipped = (f"AIC {t.fit.aic - floor:+.1f} above the best passing move: "
+                                       "it can neither win nor tie")
+        elif t.gate.passed and self.cross_validate and len(cur.fit.experiment.runs) > 1:
             if cur.held_out is None:
                 cur.held_out = self.held_out(cur.fit)
             t.held_out = self.held_out(t.fit)
@@ -197,12 +212,18 @@ class _Loop:
                 continue
             self.note(f"refit: {cand.name} (score p = {cand.p_value:.2g}, predicted rms/noise "
                       f"{cand.predicted_rms_over_noise:.3f}, free {', '.join(free_new)})")
-            t = _refit(cur.fit, cand, self.refit)
+            floor = min((u.fit.aic for u in passing), default=None)
+            # the chi^2 above which this move could not tie the best passing one (AIC = chi^2 + 2 p)
+            hopeless = None if floor is None else floor + AMBIGUOUS_AIC - 2 * len(free_new)
+            t = _refit(cur.fit, cand, self.refit, hopeless)
             trials.append(t)
+            if t.skipped:
+                self.note(f"  {cand.name}: not refitted on the fine level: {t.skipped}")
+                continue
             if t.fit is None:
                 self.note(f"  {cand.name}: the refit failed ({t.error})")
                 continue
-            self.gate(cur, t)
+            self.gate(cur, t, floor)
             self.note(f"  {cand.name}: rms/noise {t.fit.rms_over_noise:.3f}, AIC {t.fit.aic:.1f}; "
                       f"gate: {t.gate.summary()}" + (" (taken provisionally: the misfit is still "
                                                       "systematic, another move may be missing)"

@@ -12,11 +12,24 @@ disagreement means the coarse discretisation is not in the asymptotic range for 
 the warm start bought nothing but the fine answer is still the fine fit's own.
 :func:`two_level_refit` does the same for a refit of a fitted model (the loop's moves and
 restarts: ``improve(coarse=...)``), the start values and alternatives tried on the coarse level.
+
+Screening (``hopeless``): the fine residual at any parameters is the coarse one plus the
+discretisation difference d = fine - coarse prediction, so ||r_fine|| >= ||r_coarse|| - ||d||
+(triangle inequality) and the fine fit's chi^2 is at least (sqrt(chi^2_coarse) - ||d|| / sigma)^2,
+d measured at the coarse optimum and taken SCREEN_SAFETY times larger for the parameters between
+there and the fine optimum (not where the coarse optimum misleads, MISLED: there the two levels
+differ too much for the bound to be trusted).  A refit whose bound exceeds ``hopeless`` (the loop: the chi^2 at which
+a contender could no longer tie the best passing move on AIC) stops after the coarse fit
+(:class:`Screened`): its fine fit could not change the loop's answer.
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+
+import math
+
+import numpy as np
 
 from ngcart.loop.fitting import FitResult, fit
 
@@ -54,12 +67,37 @@ def multilevel_fit(experiment, model, free=None, *, coarse, bank, tolerance: flo
 MISLED = 2.0
 
 
+#: the discretisation difference at the coarse optimum is taken this many times larger for the
+#: screening bound (module doc)
+SCREEN_SAFETY = 2.0
+
+
+class Screened(Exception):
+    """A refit stopped after its coarse fit: its fine chi^2 cannot fall below the threshold
+    (module doc, "Screening").  ``coarse``: the coarse fit; ``bound``: the lower bound of the fine chi^2."""
+
+    def __init__(self, coarse: FitResult, bound: float, hopeless: float, difference: float):
+        self.coarse, self.bound, self.hopeless, self.difference = coarse, bound, hopeless, difference
+        super().__init__(
+            f"screened on the coarse level: its coarse fit ends at rms/noise {coarse.rms_over_noise:.3f} "
+            f"(chi^2 {coarse.chi2:.1f}) and the mesh moves the prediction by {difference:.1f} sigma "
+            f"(root sum of squares), so the fine chi^2 is at least {bound:.1f}, above {hopeless:.1f}")
+
+
+def fine_chi2_bound(coarse: FitResult, at: FitResult) -> tuple[float, float]:
+    """(lower bound of the fine fit's chi^2, ||d|| / sigma) from the coarse fit ``coarse`` and its
+    optimum evaluated on the fine level ``at`` (module doc, "Screening")."""
+    d = float(np.linalg.norm(at.weighted_residual - coarse.weighted_residual))
+    return max(0.0, math.sqrt(coarse.chi2) - SCREEN_SAFETY * d) ** 2, d
+
+
 def two_level_refit(fitted: FitResult, spec, *, coarse, alternatives=(), tolerance: float = 1.0,
-                    **kw) -> Multilevel:
+                    hopeless: float | None = None, **kw) -> Multilevel:
     """Refit ``spec`` to ``fitted``'s data with its noise: on the bank ``coarse`` from the spec's
     values (and ``alternatives``, the best start kept), then on ``fitted``'s bank from the coarse
     optimum (and from the starts too where the coarse optimum misleads, MISLED).  A
-    :class:`Multilevel` whose fine fit is the refit."""
+    :class:`Multilevel` whose fine fit is the refit; raises :class:`Screened` when the fine chi^2
+    is bound to exceed ``hopeless`` (module doc)."""
     t0 = time.perf_counter()
     c = fitted.refit_spec(spec, alternatives=alternatives, bank=coarse, **kw)
     # the coarse optimum on the fine level (its evaluation seeds the fine fit): where its misfit
@@ -68,6 +106,10 @@ def two_level_refit(fitted: FitResult, spec, *, coarse, alternatives=(), toleran
     at = c.refit_spec(c.spec(), bank=fitted.bank, optimize=False,
                       **{k: v for k, v in kw.items() if k != "log"})
     misled = at.rms_over_noise > MISLED * max(c.rms_over_noise, 1.0)
+    if hopeless is not None and not misled:
+        bound, d = fine_chi2_bound(c, at)
+        if bound > hopeless:
+            raise Screened(c, bound, hopeless, d)
     starts = [dict(spec.parameters)] + [dict(spec.parameters, **a) for a in alternatives] if misled else []
     f = c.refit_spec(c.spec(), bank=fitted.bank, seed=at.evaluation(), alternatives=starts, **kw)
     ml = _agreement(f, c, tolerance, t0)
@@ -85,4 +127,4 @@ def _agreement(f: FitResult, c: FitResult, tolerance: float, t0: float) -> Multi
     return Multilevel(f, c, gaps, agree, tolerance, time.perf_counter() - t0)
 
 
-__all__ = ["Multilevel", "multilevel_fit", "two_level_refit"]
+__all__ = ["Multilevel", "Screened", "fine_chi2_bound", "multilevel_fit", "two_level_refit"]

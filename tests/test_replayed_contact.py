@@ -95,3 +95,37 @@ def test_a_tangent_linear_replay_cuts_a_grid_step_that_cycles_and_stays_on_the_g
         col = [np.interp(t, tr.time, r[:, j]) for t, tr, r in zip(times, fm.trajectories, rjac)]
         scale = max(np.max(np.abs(c)) for c in col)
         assert max(np.max(np.abs(a[:, j] - c)) for a, c in zip(jac, col)) < 0.25 * scale, n
+
+
+@pytest.mark.parametrize("own_grid", [True, pytest.param(False, marks=pytest.mark.slow)])
+def test_a_fit_ending_on_a_replayed_grid_is_solved_again_so_its_moves_can_be_scored(own_grid, monkeypatch):
+    """A base fit of fibril data (2 s indentation with withdrawal, h 1 mm) ends on a grid
+    adapted up to 5 % away (GRID_SPAN), whose contact history is not the end point's: the
+    diagnosis's perturbed runs then cycle at the withdrawal and no move can be scored
+    (measured 2026-12-25 on two runs: every move "not scored", verdict incomplete).  The fit
+    solves its end point again on grids adapted at it (Objective.own_grid), and every move is
+    scored."""
+    from ngcart.loop import objective
+    from ngcart.loop.diagnosis import diagnose
+    from ngcart.loop.fitting import fit
+    from ngcart.loop.sensitivity import ForwardBank
+    from ngcart.physics.modelfile import ModelSpec
+    from ngcart.verification.hidden import HiddenCase, synthetic
+    if not own_grid:
+        monkeypatch.setattr(objective.Objective, "own_grid", lambda self, theta: False)
+    options = MeshOptions(order=1, maxh=1.0)
+    case = HiddenCase("replayed end point", indentation_experiment((2.0, 5.0), hold=10.0, unload=True),
+                      ("fibrils",), dict(E=0.5, k0=0.02, K=3.5), dict(E=0.4, k0=0.03), noise=0.002,
+                      options=options, rtol=1e-3, data_rtol=5e-4)
+    data = synthetic(case)
+    res = fit(data, ModelSpec("small", (), dict(E=0.4, k0=0.03), ("E", "k0")),
+              bank=ForwardBank(data, options, rtol=1e-3), gain_tol=objective.GAIN_TOL,
+              grid_span=objective.GRID_SPAN)
+    again = any("solved again on grids adapted at it" in m for m in res.log)
+    assert again == own_grid
+    d = diagnose(res, candidates=("fibrils", "viscoelastic"), refine=False)
+    if own_grid:
+        assert all(c.scored for c in d.candidates) and d.verdict == "missing-effect"
+        assert d.best.effect == "fibrils"          # measured: score 3364 against viscoelastic's 2571
+    else:                           # the defect the re-solve removes (this case reproduces it)
+        assert d.verdict == "incomplete"

@@ -386,6 +386,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         theta, success, message = theta0, True, "evaluated at the given values (no optimisation)"
         active = np.zeros(len(free), int)
     theta, r, success, message = end_point(obj, theta, success, message)
+    if obj.own_grid(theta):           # an indenter's end point on a replayed grid: its own run
+        r = obj.residuals(theta).copy()
     J = obj.exact_jacobian(theta)
     pred = obj.prediction
     if obj.unphysical:                # the optimum itself: the user must see it

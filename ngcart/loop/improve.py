@@ -15,7 +15,9 @@ well: then the stage is *ambiguous*, nothing is added, and both are reported wit
 separate them.  Once a refit leaves only noise, a contender with more free parameters is not
 refitted (at the noise floor it could lower AIC only by fitting noise), nor another form of the
 same effect (the answer "this effect" stands; forms that tie at the noise floor are not
-identifiable).  A stage whose model holds a scanned nuisance (a relaxation time) and still
+identifiable).  A contender that cannot tie the best passing move on AIC is not finished: no
+held-out fits once its refit ends AMBIGUOUS_AIC above it, and with a coarse level no fine fit
+once its coarse fit bounds the fine chi^2 above that (:mod:`ngcart.loop.multilevel`, Screening).  A stage whose model holds a scanned nuisance (a relaxation time) and still
 misses something is first refitted from the nuisance's other scan values (a *restart*): a
 refit that ended in a local basin leaves a misfit a spurious effect would absorb.
 

@@ -32,7 +32,10 @@ values: 0.05 is 5 %) of the point whose adaptive run made the forward model's cu
 replays those grids instead of adapting new ones.  Near an optimum the optimiser's steps are
 small, and adaptive grids that differ from point to point put step-control noise into chi^2
 (jumps far above the gain of a step, on which the trust region shrinks for many evaluations);
-replayed grids make chi^2 smooth there.  A grid adapted for values within 5 % solves the
+replayed grids make chi^2 smooth there.  On the indenter a replay starts each step from the
+contact active set the adaptive run settled on (``follow``, FOLLOW), and a tangent-linear replay
+cuts a step that cycles in the active set (ngcart.loop.forward.GRID_CUTBACKS) instead of failing
+and adapting the whole run again.  A grid adapted for values within 5 % solves the
 point's run with local errors within about 5 % of those the step control would accept at rtol
 (the errors scale with the solution's time derivatives).  Far from the optimum every
 evaluation adapts, as without it.  A parameter set where the solver fails gives
@@ -136,7 +139,7 @@ class Objective:
     sigma: the noise of the observable; tangent: tangent-linear Jacobians (else finite
     differences); update: the Jacobian strategy (default :class:`ExactJacobian`); note:
     callable(str) for messages a fit keeps; log: callable(str) for the line per evaluation;
-    grid_span: see the module doc."""
+    grid_span, follow (None: FOLLOW): see the module doc."""
 
     def __init__(self, fm, space, fixed: dict, measured, sigma: float, *, tangent: bool,
                  update: ExactJacobian | None = None, note=None, log=None, grid_span: float | None = None,
@@ -274,6 +277,35 @@ class Objective:
         if J is not None:
             self._jac = {key: J}
         self.fm.grids = [None if g is None else g.copy() for g in grids]
+
+    def own_grid(self, theta) -> bool:
+        """Solve the evaluated point ``theta`` again on grids adapted at it, where its grids were
+        adapted elsewhere (a replay) and carry contact active sets (an active-set device): the
+        sensitivities computed after a fit -- difference quotients that follow the grids' sets,
+        ngcart.loop.moves -- then start from the point's own contact history (and a replay's cut
+        steps, GRID_CUTBACKS, are not in its prediction).  Returns whether it solved again."""
+        key = theta.tobytes()
+        if key not in self._points:
+            self.residuals(theta)
+        if self._points[key][4] is not None and np.array_equal(self._points[key][4], theta):
+            return False
+        self._restore(theta)
+        if not any(s is not None for s in self.fm.settled_sets(self.fm.grids)):
+            return False
+        try:
+            pred = self._solve(theta, True)
+        except (SolverError, InputError) as e:
+            self.note(f"the fit's end point adapted on its own grids failed ({e}); keeping its replay")
+            self._restore(theta)
+            return False
+        self.nfev += 1
+        before = math.sqrt(np.mean(self.r ** 2))
+        self.theta, self.prediction, self.grid_at = theta.copy(), pred, theta.copy()
+        self.r = (np.concatenate(pred) - self.y) / self.sigma
+        self._keep(theta, self._jac.get(key) if self.tangent else None)
+        self.note(f"the end point, solved on replayed grids, solved again on grids adapted at it: "
+                  f"rms/noise {before:.4f} -> {math.sqrt(np.mean(self.r ** 2)):.4f}")
+        return True
 
     def seed(self, ev: Evaluation, theta) -> bool:
         """Keep the evaluation ``ev`` as the point ``theta`` (whose values are ``ev.values`` to

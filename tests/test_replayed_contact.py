@@ -60,7 +60,7 @@ def test_a_difference_quotient_that_follows_the_settled_sets_is_the_derivative()
 
 
 def test_a_tangent_linear_replay_cuts_a_grid_step_that_cycles_and_stays_on_the_grid(monkeypatch):
-    """A fit's trial point 2 % from the grid's (E 0.5 -> 0.51; 2 of 7 such points in E failed so,
+    """A fit's trial point 2 % from the grid's (E 0.5 -> 0.51; 3 of 7 points 1-5 % away in E failed so,
     measured 2026-12-25): the replay's step at the withdrawal's end cycles in the active set. With
     GRID_CUTBACKS the tangent-linear replay cuts that step and keeps every grid point; it agrees
     with an adaptive run at those values to 2e-3 of the peak force (both at rtol 1e-3; measured

@@ -70,7 +70,7 @@ def leave_one_run_out(fit, *, max_nfev: int = MAX_NFEV, log=None, reuse: bool = 
         try:
             fi = fit_model(sub.experiment, spec, fit.free, noise=fit.noise, noise_source=fit.noise_source,
                            bank=sub, max_nfev=max_nfev, seed=fit.evaluation(others) if reuse else None,
-                           **fit_kw)
+                           own_grid=False, **fit_kw)
             one = fit.bank.subset([i]).get(fit.kinematics, fit.effects, fit.options)
             pred = one.predict(fi.values)[0]
             chi2 = float(np.sum(((fit.measured[i] - pred) / fit.noise) ** 2))

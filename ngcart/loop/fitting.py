@@ -315,7 +315,7 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         ftol: float = 1e-4, xtol: float = 1e-5, alternatives=(), sensitivity: str = "auto",
         update: str = "broyden", optimize: bool = True, verbose: int = 0, log=None,
         gain_tol: float | None = None, grid_span: float | None = None,
-        seed: Evaluation | None = None) -> FitResult:
+        seed: Evaluation | None = None, own_grid: bool = True) -> FitResult:
     """Fit ``model`` (ModelSpec or Biphasic: its values are the start) to every run of ``experiment``.
 
     The order is ``fit(experiment, model)``; ``fit(model, experiment)`` is still accepted but
@@ -340,6 +340,9 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     tolerances only, and every evaluation adapts its grids.
     seed: an evaluation already done (:meth:`FitResult.evaluation`), read back if the fit
     evaluates its values (a warm start at another fit's optimum).
+    own_grid: an end point solved on a replayed grid that carries contact active sets (the
+    indenter) is solved again on grids adapted at it (Objective.own_grid), as the difference
+    quotients of a diagnosis need; False for a fit that only predicts (a held-out fit).
     """
     t0 = time.perf_counter()
     if isinstance(experiment, (ModelSpec, Biphasic)) and not isinstance(model, (ModelSpec, Biphasic)):
@@ -386,7 +389,7 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         theta, success, message = theta0, True, "evaluated at the given values (no optimisation)"
         active = np.zeros(len(free), int)
     theta, r, success, message = end_point(obj, theta, success, message)
-    if obj.own_grid(theta):           # an indenter's end point on a replayed grid: its own run
+    if own_grid and obj.own_grid(theta):   # an indenter's end point on a replayed grid: its own run
         r = obj.residuals(theta).copy()
     J = obj.exact_jacobian(theta)
     pred = obj.prediction

@@ -57,7 +57,7 @@ def multilevel_fit(experiment, model, free=None, *, coarse, bank, tolerance: flo
                    coarse_kw: dict | None = None, **kw):
     """Fit on the bank ``coarse``, then on ``bank`` from the coarse optimum: a :class:`Multilevel`."""
     t0 = time.perf_counter()
-    c = fit(experiment, model, free, bank=coarse, **dict(kw, **(coarse_kw or {})))
+    c = fit(experiment, model, free, bank=coarse, own_grid=False, **dict(kw, **(coarse_kw or {})))
     f = c.refit_spec(c.spec(), bank=bank, **kw)      # the same noise (it does not depend on the mesh)
     return _agreement(f, c, tolerance, t0)
 
@@ -99,7 +99,7 @@ def two_level_refit(fitted: FitResult, spec, *, coarse, alternatives=(), toleran
     :class:`Multilevel` whose fine fit is the refit; raises :class:`Screened` when the fine chi^2
     is bound to exceed ``hopeless`` (module doc)."""
     t0 = time.perf_counter()
-    c = fitted.refit_spec(spec, alternatives=alternatives, bank=coarse, **kw)
+    c = fitted.refit_spec(spec, alternatives=alternatives, bank=coarse, own_grid=False, **kw)
     # the coarse optimum on the fine level (its evaluation seeds the fine fit): where its misfit
     # is far above the coarse fit's, the coarse level does not represent the fine one and the
     # refit's own start values are tried on the fine level too

@@ -164,15 +164,17 @@ def indentation_available() -> bool:
 #: Its data are made at rtol 1e-4 (the fibril runs reject a fifth of their steps; with data at
 #: 1e-5 the case had not finished its first stage after 2 h): the data's time error is still
 #: 10x below the fits' (rtol 1e-3).  Its fits use machine-code integrands (a refit with fibrils
-#: took 45 min interpreted; the compiler costs about 40 s per model structure).  No coarse level
-#: (improve(coarse=)): after a multilevel base fit on this case every move's perturbed run on
-#: the fit's grid failed in the contact active set and the moves scored 0 (docs/speed.md).
+#: took 45 min interpreted; the compiler costs about 40 s per model structure).  Its loop walks
+#: on a coarse level (improve(coarse=): h 0.5 mm, rtol 3e-3); end to end it gives the answer of
+#: the loop without it, and the loop's replays and difference quotients follow the contact
+#: history of their base runs (docs/speed.md, "The fibril indentation case").
 INDENTATION = indentation_experiment(hold=30.0)
 INDENTATION_WITHDRAW = indentation_experiment(hold=30.0, unload=True)
 INDENTATION_CASES = {c.name: c for c in (
     HiddenCase("fibrils (indentation, 3 speeds)", INDENTATION_WITHDRAW, ("fibrils",),
                dict(E=0.5, k0=0.02, K=3.5), dict(E=0.4, k0=0.03), noise=0.002,
-               options=MeshOptions(order=1, maxh=0.25), data_rtol=1e-4, jit=True),
+               options=MeshOptions(order=1, maxh=0.25), data_rtol=1e-4, jit=True,
+               coarse=MeshOptions(order=1, maxh=0.5), coarse_rtol=3e-3),
     HiddenCase("strain_permeability (indentation, 3 speeds)", INDENTATION,
                ("strain_permeability",), dict(E=0.5, k0=0.02, M=10.0), dict(E=0.4, k0=0.03),
                noise=0.002, options=MeshOptions(order=1, maxh=0.25)),

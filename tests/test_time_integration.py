@@ -88,6 +88,29 @@ def test_newton_failure_cuts_the_step_back(unconfined, monkeypatch):
     assert tr.time[-1] == pytest.approx(8.0)
 
 
+def test_a_replayed_grid_cuts_a_failing_step_only_when_allowed(unconfined, monkeypatch):
+    """integrate(times=grid, grid_cutbacks=n): a grid step whose Newton solve fails (injected
+    twice) is cut by 4 and the rest taken in further steps; every grid point stays in the
+    trajectory and the end force agrees with the replay without failures to 1e-3 (the substeps'
+    time error only); without cutbacks the same replay raises; cutbacks need a grid."""
+    case, prob = unconfined
+    hist, grid = case.experiment.runs[0].history, _uniform(8)
+    plain = integrate(prob, hist, control="displacement", times=grid)
+    _fail_large_steps(monkeypatch, prob, 2, lambda: newton_mod.NewtonReport(
+        converged=False, reason="injected failure"))
+    with pytest.raises(SolverError):
+        integrate(prob, hist, control="displacement", times=grid)
+    monkeypatch.undo()
+    calls = _fail_large_steps(monkeypatch, prob, 2, lambda: newton_mod.NewtonReport(
+        converged=False, reason="injected failure"))
+    cut = integrate(prob, hist, control="displacement", times=grid, grid_cutbacks=2)
+    assert calls["failed"] == 2 and cut.stats["cutbacks"] == 2
+    assert np.all(np.isin(grid, cut.time)) and len(cut.time) > len(grid)
+    assert cut.force[-1] == pytest.approx(plain.force[-1], rel=1e-3)
+    with pytest.raises(ValueError, match="grid_cutbacks need a replayed time grid"):
+        integrate(prob, hist, control="displacement", grid_cutbacks=1)
+
+
 def test_persistent_failure_raises_a_clear_solver_error(unconfined, monkeypatch):
     case, prob = unconfined
     monkeypatch.setattr(newton_mod.Newton, "solve", lambda self, free, *, scales, key=None:

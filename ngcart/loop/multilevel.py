@@ -18,16 +18,15 @@ discretisation difference d = fine - coarse prediction, so ||r_fine|| >= ||r_coa
 (triangle inequality) and the fine fit's chi^2 is at least (sqrt(chi^2_coarse) - ||d|| / sigma)^2,
 d measured at the coarse optimum and taken SCREEN_SAFETY times larger for the parameters between
 there and the fine optimum (not where the coarse optimum misleads, MISLED: there the two levels
-differ too much for the bound to be trusted).  A refit whose bound exceeds ``hopeless`` (the loop: the chi^2 at which
-a contender could no longer tie the best passing move on AIC) stops after the coarse fit
-(:class:`Screened`): its fine fit could not change the loop's answer.
+differ too much for the bound to be trusted).  A refit whose bound exceeds ``hopeless`` (the
+loop: the chi^2 at which a contender could no longer tie the best passing move on AIC) stops
+after the coarse fit (:class:`Screened`): its fine fit could not change the loop's answer.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
-
-import math
 
 import numpy as np
 

@@ -86,8 +86,8 @@ def test_the_screen_bounds_the_fine_chi2_from_below_and_stops_only_a_hopeless_re
     """two_level_refit(hopeless=...): the bound (sqrt(chi^2_coarse) - 2 ||d|| / sigma)^2 is below
     the fine refit's own chi^2 (here a misfitting spec: E held 16 % low), the refit is stopped
     (Screened) when the threshold lies below the bound and runs to the fine optimum when not; a
-    coarse level that misleads (2 layers: its optimum is 640 sigma off on the fine level) is never
-    trusted to screen."""
+    coarse level that misleads (2 layers: its optimum at rms/noise 33 is at 68 on the fine level,
+    the mesh moving the prediction by 1129 sigma; measured 2026-12-25) is never trusted to screen."""
     from ngcart.loop.multilevel import Screened, two_level_refit
     from ngcart.physics.modelfile import ModelSpec
     case, data = case_and_data

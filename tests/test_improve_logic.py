@@ -388,7 +388,7 @@ def test_a_contender_far_above_the_best_passing_move_on_aic_gets_no_held_out_fit
     assert imp.verdict == "noise" and imp.final.fit.effects == ("fibrils",)
 
 
-def test_a_refit_screened_on_the_coarse_level_is_a_skipped_trial():
+def test_a_refit_screened_on_the_coarse_level_is_a_skipped_trial(monkeypatch):
     """_refit: when every start's refit is screened (multilevel.Screened), the trial is skipped
     with the screen's reason; a start that is not screened is refitted as usual."""
     from types import SimpleNamespace
@@ -402,14 +402,9 @@ def test_a_refit_screened_on_the_coarse_level_is_a_skipped_trial():
     def screened(fit, spec, alternatives, hopeless):
         calls.append(hopeless)
         raise Screened(coarse, 17000.0, hopeless, 20.0)
-    import ngcart.loop.improve as m
-    orig = m.free_after
-    try:
-        m.free_after = lambda fit, move: ("E", "k0", "c1")
-        t = m._refit(cur, cand, screened, 412.0)
-        assert calls == [412.0] and t.fit is None and t.error is None
-        assert "screened on the coarse level" in t.skipped and "17000.0" in t.skipped
-        ok = m._refit(cur, cand, lambda fit, spec, alts, hopeless: SimpleNamespace(chi2=1.0), 412.0)
-        assert ok.fit.chi2 == 1.0 and ok.skipped is None
-    finally:
-        m.free_after = orig
+    monkeypatch.setattr(improve_mod, "free_after", lambda fit, move: ("E", "k0", "c1"))
+    t = improve_mod._refit(cur, cand, screened, 412.0)
+    assert calls == [412.0] and t.fit is None and t.error is None
+    assert "screened on the coarse level" in t.skipped and "17000.0" in t.skipped
+    ok = improve_mod._refit(cur, cand, lambda fit, spec, alts, hopeless: SimpleNamespace(chi2=1.0), 412.0)
+    assert ok.fit.chi2 == 1.0 and ok.skipped is None

@@ -213,8 +213,17 @@ class Objective:
             self.note(f"solver failed at {fmt_values(self.space.values(theta))}: {e} -> stepping back "
                       "(non-finite residual, the optimiser shrinks its step)")
             return np.full(self.n, np.nan)
+        self._take(theta, pred, adapt)
+        if self._log:                      # progress only (not kept in FitResult.log)
+            self._log(f"evaluation {self.nfev}: {fmt_values(self.space.values(theta))}, "
+                      f"rms/noise = {math.sqrt(np.mean(self.r ** 2)):.3f}")
+        return self.r.copy()
+
+    def _take(self, theta, pred, adapted: bool) -> None:
+        """Make the solve ``pred`` at ``theta`` the current point: residual, best point, kept
+        points, and the grids' origin (an adaptive solve) or the replay count."""
         self.theta, self.prediction = theta.copy(), pred
-        if adapt:
+        if adapted:
             self.grid_at = theta.copy()
         else:
             self.replayed += 1
@@ -223,10 +232,6 @@ class Objective:
         if np.isfinite(chi2_now) and chi2_now < self.best[0]:
             self.best = (chi2_now, theta.copy())
         self._keep(theta, self._jac.get(theta.tobytes()) if self.tangent else None)
-        if self._log:                      # progress only (not kept in FitResult.log)
-            self._log(f"evaluation {self.nfev}: {fmt_values(self.space.values(theta))}, "
-                      f"rms/noise = {math.sqrt(np.mean(self.r ** 2)):.3f}")
-        return self.r.copy()
 
     def _solve(self, theta, adapt: bool) -> list:
         """The prediction per run at ``theta`` (and, tangent-linear, the Jacobian it caches),
@@ -300,9 +305,7 @@ class Objective:
             return False
         self.nfev += 1
         before = math.sqrt(np.mean(self.r ** 2))
-        self.theta, self.prediction, self.grid_at = theta.copy(), pred, theta.copy()
-        self.r = (np.concatenate(pred) - self.y) / self.sigma
-        self._keep(theta, self._jac.get(key) if self.tangent else None)
+        self._take(theta, pred, True)
         self.note(f"the end point, solved on replayed grids, solved again on grids adapted at it: "
                   f"rms/noise {before:.4f} -> {math.sqrt(np.mean(self.r ** 2)):.4f}")
         return True

@@ -59,7 +59,8 @@ def row(r, case, out_of_family: bool) -> str:
         worst = f"{abs(rec[name]['z']):.2f} ({name})" if name else "-"
     moves = "; ".join(m for _, m in r["moves"]) or "none"
     return (f"| {case.name} | {r['first_move'] or '-'} | {moves} | {_f(r['before'])} -> {_f(r['after'])} | "
-            f"{_f(r['held_out_before'])} -> {_f(r['held_out_after'])} | {worst} | {r['verdict']} | "
+            f"{'>= ' if r['held_out_before_is_bound'] else ''}{_f(r['held_out_before'])} -> "
+            f"{_f(r['held_out_after'])} | {worst} | {r['verdict']} | "
             f"{'yes' if not fails else 'NO: ' + '; '.join(fails)} | {r['wall_time']:.0f} s |")
 
 

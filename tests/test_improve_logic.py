@@ -120,16 +120,20 @@ class Fit:
 class HeldOut:
     rms_over_noise: float
     chi2: float = 0.0
+    bound: bool = False
 
     def to_dict(self):
         return {"rms_over_noise": self.rms_over_noise}
 
+    def describe(self):
+        return (">= " if self.bound else "") + f"{self.rms_over_noise:.3f}"
 
-def world(monkeypatch, outcomes, first, held=None, first_verdict="missing-effect"):
+
+def world(monkeypatch, outcomes, first, held=None, first_verdict="missing-effect", bound=None):
     """outcomes: effect -> (rms/noise after its refit, gate passes?, verdict of the refit's diagnosis);
     first: the base diagnosis' significant candidates in rank order; held: effects (or "base") ->
     held-out rms/noise (then the gate's held-out check is simulated: it fails when the held-out
-    error does not fall)."""
+    error does not fall); bound: the same for the held-out lower bound (none by default)."""
     w = {"refits": [], "diagnosed": []}
 
     def diagnose(fit, candidates=None, alpha=None, refine=None):
@@ -157,7 +161,12 @@ def world(monkeypatch, outcomes, first, held=None, first_verdict="missing-effect
         w.setdefault("held_out", []).append(fit.effects)
         return HeldOut(held[fit.effects[-1] if fit.effects else "base"]) if held else None
 
+    def held_out_bound(fit):
+        key = fit.effects[-1] if fit.effects else "base"
+        return HeldOut(bound[key], bound=True) if bound and key in bound else None
+
     monkeypatch.setattr(improve_mod, "leave_one_run_out", held_out)
+    monkeypatch.setattr(improve_mod, "held_out_bound", held_out_bound)
     monkeypatch.setattr(improve_mod, "where", lambda fit, alpha=None: {"systematic": fit.rms_over_noise > 1.5})
     monkeypatch.setattr(improve_mod, "diagnose", diagnose)
     monkeypatch.setattr(improve_mod, "_refit", refit)
@@ -408,3 +417,20 @@ def test_a_refit_screened_on_the_coarse_level_is_a_skipped_trial(monkeypatch):
     assert "screened on the coarse level" in t.skipped and "17000.0" in t.skipped
     ok = improve_mod._refit(cur, cand, lambda fit, spec, alts, hopeless: SimpleNamespace(chi2=1.0), 412.0)
     assert ok.fit.chi2 == 1.0 and ok.skipped is None
+
+
+@pytest.mark.parametrize("bound, fitted", [(12.0, False), (0.5, True)])
+def test_the_held_out_fits_of_the_model_before_a_move_are_skipped_when_a_bound_decides(monkeypatch, bound,
+                                                                                      fitted):
+    """The gate needs the base model's held-out misfit only to see that the move's (0.96) is lower:
+    with a lower bound of 12 (crossval.held_out_bound) the base's held-out fits are not run, the
+    gate compares against the bound and the report keeps it as a bound; with a bound of 0.5 it
+    does not decide, and the base's held-out fits are run (14.0)."""
+    w, base = world(monkeypatch, {"fibrils": (0.95, True, "noise")}, [FIBRILS],
+                    held={"base": 14.0, "fibrils": 0.96}, bound={"base": bound})
+    imp = improve_mod.improve(None, fitted=base)
+    assert imp.verdict == "noise" and imp.final.fit.effects == ("fibrils",)
+    assert (() in w["held_out"]) is fitted and ("fibrils",) in w["held_out"]
+    before = imp.stages[0].held_out
+    assert before.bound is not fitted and before.rms_over_noise == (14.0 if fitted else bound)
+    assert imp.final.held_out.rms_over_noise == 0.96 and not imp.final.held_out.bound

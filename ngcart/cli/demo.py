@@ -119,7 +119,7 @@ def run_demo(out, *, quick: bool = False, log=print):
         log("error at each stage (rms / noise; held out: each run predicted from the others):")
         for i, s in enumerate(imp.stages):
             pred = f"   predicted {s.predicted:.2f}" if s.predicted is not None else ""
-            held = f"   held out {s.held_out.rms_over_noise:.2f}" if s.held_out is not None else ""
+            held = f"   held out {s.held_out.describe()}" if s.held_out is not None else ""
             log(f"  {i}. {s.move.name if s.move else 'base model':<32} {s.fit.rms_over_noise:8.2f}{pred}{held}")
         log(f"verdict: {imp.verdict} -- {imp.explanation}")
         f = imp.final.fit

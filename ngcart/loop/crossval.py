@@ -8,6 +8,15 @@ the pooled figure is rms/noise = sqrt(sum chi2_i / sum n_i).  With tangent-linea
 sensitivities the full fit's last evaluation (prediction and Jacobian of the kept runs at its
 optimum) seeds each held-out fit, so its start is not solved again.  A model that captures physics
 predicts another speed or amplitude; one that only absorbs misfit does not.
+
+A lower bound without fits (:func:`held_out_bound`): with theta_f the full fit's optimum and
+theta_i the held-out fit's (started at theta_f, so others_i(theta_i) <= others_i(theta_f)),
+chi2_i(theta_i) = total(theta_i) - others_i(theta_i) >= total(theta_f) - others_i(theta_f) =
+chi2_i(theta_f): a run left out is predicted no better than the full fit fits it.  The bound is
+taken at BOUND_FRACTION of chi2_i(theta_f), the slack for a full fit stopped short of its
+optimum and for the chi^2 noise of adaptive time steps (both far below 10 %).  The gate needs
+the held-out error of the model *before* a move only to see that the move's is lower; when the
+move's is below the bound, the fits of the model before it are not run.
 """
 from __future__ import annotations
 
@@ -21,6 +30,8 @@ from ngcart.io.errors import InputError, SolverError
 
 #: evaluations of each warm-started held-out fit
 MAX_NFEV = 12
+#: the fraction of each run's chi^2 at the full fit taken as the bound on its held-out chi^2
+BOUND_FRACTION = 0.9
 
 
 @dataclass(eq=False)
@@ -29,6 +40,7 @@ class HeldOut:
 
     runs: list = field(default_factory=list)   # dicts: name, n_points, chi2, rms_over_noise, values, error
     wall_time: float = 0.0
+    bound: bool = False          # the figures are lower bounds (held_out_bound), not fits
 
     @property
     def chi2(self) -> float:
@@ -43,10 +55,33 @@ class HeldOut:
         return math.sqrt(self.chi2 / self.n_points) if self.n_points else math.nan
 
     def to_dict(self) -> dict:
+        method = ("leave-one-run-out: each run predicted by the model fitted to the other runs "
+                  f"(warm start at the full-data optimum, at most {MAX_NFEV} evaluations)")
+        if self.bound:
+            method = (f"a lower bound on the leave-one-run-out misfit: {BOUND_FRACTION:g} x each run's "
+                      "chi^2 at the full fit (a run left out is predicted no better than the full fit "
+                      "fits it); the held-out fits were not run, the bound decided the gate")
         return {"rms_over_noise": self.rms_over_noise, "chi2": self.chi2, "n_points": self.n_points,
-                "runs": [{k: v for k, v in r.items()} for r in self.runs], "wall_time_s": self.wall_time,
-                "method": "leave-one-run-out: each run predicted by the model fitted to the other runs "
-                          f"(warm start at the full-data optimum, at most {MAX_NFEV} evaluations)"}
+                "lower_bound": self.bound, "runs": [{k: v for k, v in r.items()} for r in self.runs],
+                "wall_time_s": self.wall_time, "method": method}
+
+    def describe(self) -> str:
+        """The pooled rms/noise as a report prints it (a bound with its sign)."""
+        return (">= " if self.bound else "") + f"{self.rms_over_noise:.3f}"
+
+
+def held_out_bound(fit) -> HeldOut | None:
+    """A lower bound on :func:`leave_one_run_out` of ``fit`` from its own residual, no fit
+    (module doc); None with fewer than two runs."""
+    if len(fit.experiment.runs) < 2:
+        return None
+    out = HeldOut(bound=True)
+    for run, m, p in zip(fit.experiment.runs, fit.measured, fit.prediction):
+        n = int(len(m))
+        chi2 = BOUND_FRACTION * float(np.sum(((np.asarray(m) - np.asarray(p)) / fit.noise) ** 2))
+        out.runs.append({"name": run.name, "n_points": n, "chi2": chi2,
+                         "rms_over_noise": math.sqrt(chi2 / n) if n else math.nan})
+    return out
 
 
 def leave_one_run_out(fit, *, max_nfev: int = MAX_NFEV, log=None, reuse: bool = True,

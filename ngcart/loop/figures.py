@@ -124,9 +124,12 @@ def plot_stages(imp, out) -> list[Path]:
     ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
     ax.set_xticks(x, ["base"] + [s.move.name for s in stages[1:]], rotation=15, fontsize="x-small")
     held = [s.held_out.rms_over_noise if s.held_out is not None else None for s in stages]
-    hx = [i for i, v in enumerate(held) if v is not None and np.isfinite(v)]
-    if hx:
-        ax.plot(hx, [held[i] for i in hx], "^", mfc="none", color="C2", label="held out (leave one run out)")
+    for bound, marker, label in ((False, "^", "held out (leave one run out)"),
+                                 (True, "2", "held out: lower bound (no fits run)")):
+        hx = [i for i, v in enumerate(held) if v is not None and np.isfinite(v)
+              and stages[i].held_out.bound is bound]
+        if hx:
+            ax.plot(hx, [held[i] for i in hx], marker, mfc="none", color="C2", label=label)
     ax.set_ylabel("rms / noise")
     ax.set_title(f"improve: verdict {imp.verdict}")
     for i, s in enumerate(stages):

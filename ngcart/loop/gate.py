@@ -24,7 +24,9 @@ A refit after a move (``after``, from the fit ``before``) passes when
    right move may not predict yet: a fit on one run distorts its parameters to stand in for the
    missing one.  ``held_out_only`` tells the loop that only this criterion failed; it may then
    take the move provisionally, to be kept only if a later move makes the held-out error fall
-   below the one before it: :mod:`ngcart.loop.improve`.)
+   below the one before it: :mod:`ngcart.loop.improve`.)  The figure before may be a lower
+   bound (:func:`ngcart.loop.crossval.held_out_bound`): the loop passes one only when the
+   move's held-out error lies below it, so the comparison is decided either way.
 
 Serially correlated noise (:mod:`ngcart.loop.serial`): with a significant lag-1 correlation rho in
 the refit's residual of a run, the standard errors of the new parameters are taken from the
@@ -68,6 +70,7 @@ class Gate:
     serial_correlation: list = field(default_factory=list)   # lag-1 rho per run of the refit's residual
     inflation: float = 1.0                # LR was divided by this (serial correlation)
     held_out_skipped: str | None = None   # why the held-out check was not run (the loop: no rival)
+    held_out_before_bound: bool = False   # held_out_before is a lower bound (crossval.held_out_bound)
 
     def to_dict(self) -> dict:
         return {"passed": self.passed, "reasons": list(self.reasons), "held_out_only": self.held_out_only,
@@ -75,6 +78,7 @@ class Gate:
                                      "p_value": self.p_value, "threshold": self.threshold},
                 "z_required": self.z_required, "new_parameters": self.parameters,
                 "held_out_rms_over_noise": {"before": self.held_out_before, "after": self.held_out_after,
+                                            "before_is_lower_bound": self.held_out_before_bound,
                                             "not_computed": self.held_out_skipped},
                 "serial_correlation": {"lag1_per_run": list(self.serial_correlation),
                                        "lr_divided_by": self.inflation}}
@@ -89,7 +93,8 @@ class Gate:
             head += (f"; serial correlation rho = {', '.join(f'{r:.2f}' for r in self.serial_correlation)}"
                      f" (LR and z^2 divided by up to {self.inflation:.1f})")
         if self.held_out_after is not None:
-            head += f"; held-out rms/noise {self.held_out_before:.3f} -> {self.held_out_after:.3f}"
+            head += (f"; held-out rms/noise {'>= ' if self.held_out_before_bound else ''}"
+                     f"{self.held_out_before:.3f} -> {self.held_out_after:.3f}")
         elif self.held_out_skipped:
             head += f"; held-out not computed ({self.held_out_skipped})"
         if self.passed:
@@ -167,7 +172,8 @@ def check(before, after, candidate, *, threshold: float, alpha: float, held_befo
                        f"{ha:.3f}): the move absorbs misfit but does not predict the runs it was not "
                        "fitted to")
     return Gate(not reasons, lr, dof, one_sided, pv, threshold, z_req, params, hb, ha, reasons,
-                held_out_only=bool(reasons) and not others, serial_correlation=rhos, inflation=infl)
+                held_out_only=bool(reasons) and not others, serial_correlation=rhos, inflation=infl,
+                held_out_before_bound=held_before is not None and held_before.bound)
 
 
 def serial_factors(fit, new) -> tuple[list, dict, float]:

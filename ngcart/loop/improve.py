@@ -9,7 +9,8 @@ form) in the order of their p-values, at most ``max_tries``, until one passes th
 next is not competitive (its score statistic below half the passing one's).  Every refit goes
 through the identifiability gate (:mod:`ngcart.loop.gate`: likelihood-ratio test, confidence
 intervals of the new parameters, correlations, and the leave-one-run-out error of
-:mod:`ngcart.loop.crossval`).  Among the moves that pass, the lowest AIC wins — unless a move of
+:mod:`ngcart.loop.crossval`; the model before the move is held to the lower bound its own
+residual gives when the move's held-out error lies below it, and its held-out fits are not run).  Among the moves that pass, the lowest AIC wins — unless a move of
 *another effect* also passes within ``AMBIGUOUS_AIC`` and predicts the held-out runs about as
 well: then the stage is *ambiguous*, nothing is added, and both are reported with what would
 separate them.  Once a refit leaves only noise, a contender with more free parameters is not
@@ -41,7 +42,7 @@ from __future__ import annotations
 import time
 
 from ngcart.io.errors import SolverError
-from ngcart.loop.crossval import leave_one_run_out
+from ngcart.loop.crossval import held_out_bound, leave_one_run_out
 from ngcart.loop.diagnosis import ALPHA, diagnose, where
 from ngcart.loop.fitting import fit as _fit
 from ngcart.loop.gate import check as gate_check
@@ -171,6 +172,17 @@ class _Loop:
         stop = {k: self.fit_kw[k] for k in ("gain_tol", "grid_span") if k in self.fit_kw}
         return leave_one_run_out(fit, **stop) if self.cross_validate else None
 
+    def held_out_before(self, cur: Stage, after):
+        """The held-out misfit of ``cur``'s fit against which a move's (``after``) is judged: the
+        lower bound of :func:`ngcart.loop.crossval.held_out_bound` when ``after`` lies below it
+        (the gate's comparison is then decided, the fits not run), else the held-out fits."""
+        if cur.held_out is not None and not cur.held_out.bound:
+            return cur.held_out
+        bound = cur.held_out or held_out_bound(cur.fit)
+        if after is not None and bound is not None and after.rms_over_noise < bound.rms_over_noise:
+            return bound
+        return self.held_out(cur.fit)
+
     def gate(self, cur: Stage, t: Trial, floor: float | None = None):
         """The identifiability gate of the refit ``t`` from the stage ``cur`` (module doc).
         ``floor``: the lowest AIC of the moves that passed before it; a refit at least
@@ -181,9 +193,8 @@ class _Loop:
             t.gate.held_out_skipped = (f"AIC {t.fit.aic - floor:+.1f} above the best passing move: "
                                        "it can neither win nor tie")
         elif t.gate.passed and self.cross_validate and len(cur.fit.experiment.runs) > 1:
-            if cur.held_out is None:
-                cur.held_out = self.held_out(cur.fit)
             t.held_out = self.held_out(t.fit)
+            cur.held_out = self.held_out_before(cur, t.held_out)
             t.gate = gate_check(cur.fit, t.fit, cand, threshold=cdx.threshold, alpha=self.alpha,
                                 held_before=cur.held_out, held_after=t.held_out)
             # another effect may still be missing: take the move provisionally (see _conclude)
@@ -369,7 +380,7 @@ def improve(experiment, model=None, *, fitted=None, free=None, options=None, ban
     final = next(s for s in reversed(stages) if s.accepted)
     if cross_validate:                   # the held-out error before and after, for the report
         for s in {id(stages[0]): stages[0], id(final): final}.values():
-            if s.held_out is None:
+            if s.held_out is None or (s is final and s.held_out.bound):
                 s.held_out = loop.held_out(s.fit)
         caveat = held_out_caveat(final.held_out) if verdict == "noise" else None
         if caveat:

@@ -139,7 +139,7 @@ class Improvement:
         lines = ["[[Improve]] stage by stage"]
         for i, s in enumerate(self.stages):
             pred = f" (predicted {s.predicted:.2f})" if s.predicted is not None else ""
-            held = f"  held-out {s.held_out.rms_over_noise:.3f}" if s.held_out is not None else ""
+            held = f"  held-out {s.held_out.describe()}" if s.held_out is not None else ""
             what = f"{s.move.kind}: {s.move.name}" if s.move else "base"
             lines.append(f"    {i}. {what:<52} rms/noise = {s.fit.rms_over_noise:7.3f}{pred}{held}  "
                          f"AIC = {s.fit.aic:10.1f}" + ("" if s.accepted else "  [not accepted]"))

@@ -256,6 +256,7 @@ def run_case(case: HiddenCase, *, seed: int | None = None, log=None, executor=No
             "first_move": first.best.name if first.best else None,
             "before": imp.stages[0].fit.rms_over_noise, "after": final.rms_over_noise,
             "held_out_before": held[0], "held_out_after": held[1],
+            "held_out_before_is_bound": imp.stages[0].held_out is not None and imp.stages[0].held_out.bound,
             "added": touched, "moves": [(s.move.kind, s.move.name) for s in accepted],
             "weakest_z": weakest, "verdict": imp.verdict,
             "neighbourhood": (imp.discrepancy or {}).get("neighbourhood", []),

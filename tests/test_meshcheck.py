@@ -79,3 +79,56 @@ def test_the_command_line_switches_the_check_off(tmp_path):
         base = [cmd, "exp.toml", "--model", "m.toml", "--out", str(tmp_path / cmd)]
         assert parser().parse_args(base).no_mesh_check is False
         assert parser().parse_args(base + ["--no-mesh-check"]).no_mesh_check is True
+
+
+def test_the_mesh_error_in_two_parts_is_the_error_of_one_finer_solve(fits):
+    """e_h = e_space (the finer mesh on the fit's time steps) + e_time (rtol/10 on the fit's
+    mesh) against one solve at both (twice the layers, rtol/10): to first order the same error.
+    Measured 2026-12-25: rms 0.022154 vs 0.022201 N (0.2 %), LM_refine 97257 vs 96643 (0.6 %);
+    asserted to 2 % and 5 %.  The coarse column's error is spatial (4 layers of order 1)."""
+    import numpy as np
+    from ngcart.loop.meshcheck import TIME_FACTOR, Refinement, _statistics, MeshCheck
+    res = fits[0.0, 1e-4]
+    best = diagnose(res, candidates=CANDIDATES, refine=False).best
+    m = Refinement().check(res, best)
+    assert m.computed and m.space_note == "on the fit's time steps"
+    assert m.space_rms > 20 * m.time_rms
+    one = ForwardBank(res.experiment, finer_options(res.experiment, COARSE), rtol=res.bank.rtol / TIME_FACTOR)
+    fm = one.get(res.kinematics, res.effects, res.options)
+    e = np.concatenate([p - c for p, c in zip(fm.predict(dict(res.values)), res.prediction)])
+    joint = MeshCheck(best=best.name, best_statistic=best.statistic)
+    _statistics(joint, res, e, best)
+    assert m.rms == pytest.approx(float(np.sqrt(np.mean(e ** 2))), rel=0.02)
+    assert m.score == pytest.approx(joint.score, rel=0.05)
+    assert m.potential == pytest.approx(joint.potential, rel=0.05)
+
+
+@pytest.mark.slow
+def test_the_indenters_mesh_error_in_two_parts_agrees_with_one_finer_solve():
+    """The same on the indenter (2 and 5 s indentation with withdrawal, fibrils hidden, the base
+    model fitted at h 1 mm): the finer mesh replays the fit's steps, cutting those whose contact
+    active set cycles there; rms and LM_h of e_h agree with one solve at h/2, rtol/10 to 5 %
+    (measured at h 0.5, 2026-12-25: 0.00991 vs 0.00996 N/mm, LM_h 148.0 vs 153.3)."""
+    import numpy as np
+    from ngcart.loop.meshcheck import TIME_FACTOR, MeshCheck, Refinement, _statistics
+    from ngcart.verification.hidden import (HiddenCase, builtin_effects, indentation_available,
+                                            indentation_experiment, synthetic)
+    if not indentation_available():
+        pytest.skip("indentation is not available")
+    options = MeshOptions(order=1, maxh=1.0)
+    case = HiddenCase("tiny", indentation_experiment((2.0, 5.0), hold=10.0, unload=True), ("fibrils",),
+                      dict(E=0.5, k0=0.02, K=3.5), dict(E=0.4, k0=0.03), noise=0.002, options=options,
+                      rtol=1e-3, data_rtol=5e-4)
+    data = synthetic(case)
+    res = fit(data, ModelSpec("small", (), dict(E=1.5, k0=0.075), ("E", "k0")),
+              bank=ForwardBank(data, options, rtol=1e-3), gain_tol=0.01, grid_span=0.05)
+    best = diagnose(res, candidates=builtin_effects(), refine=False).best
+    m = Refinement().check(res, best)
+    assert m.computed and m.space_note.startswith("on the fit's time steps"), m.space_note
+    one = ForwardBank(data, finer_options(data, options), rtol=1e-3 / TIME_FACTOR)
+    fm = one.get(res.kinematics, res.effects, res.options)
+    e = np.concatenate([p - c for p, c in zip(fm.predict(dict(res.values)), res.prediction)])
+    joint = MeshCheck(best=best.name, best_statistic=best.statistic)
+    _statistics(joint, res, e, best)
+    assert m.rms == pytest.approx(float(np.sqrt(np.mean(e ** 2))), rel=0.05)
+    assert m.potential == pytest.approx(joint.potential, rel=0.05)

@@ -344,6 +344,15 @@ class ForwardModel:
         self.evaluations += 1
         return [p for _, p, _ in out], [j for _, _, j in out]
 
+    def replay(self, values: dict) -> list:
+        """The prediction at ``values`` on the stored grids, where a grid step whose Newton
+        solve fails may be cut (GRID_CUTBACKS) -- for a replay that is not a difference
+        quotient's perturbed run (those may not cut: :meth:`solve_run`).  Structures without
+        tangent-linear support replay without cuts."""
+        if not self.tangent_supported():
+            return self.predict(values, adapt=False)
+        return self.tangent_jacobian(values, (), adapt=False)[0]   # no parameters: only the cuts
+
     def _observe_curve(self, traj, y, i):
         ts = self.sample_times(i)
         run = self.experiment.runs[i]

@@ -6,8 +6,15 @@ residual as white noise of the stated sigma can take it for an effect (third-par
 the fit mesh's error: docs/febio_control.md).  So before a move is named, the diagnosis scores
 "refine the resolution" as one more move:
 
-    e_h  = F_fine(theta_hat) - F_coarse(theta_hat)   (one forward solve at a finer resolution:
-           maxh/2 -- indentation hf/2 -- or twice the layers of a confined column, rtol/10)
+    e_h  = F_fine(theta_hat) - F_coarse(theta_hat)   (the finer resolution: maxh/2 --
+           indentation hf/2 -- or twice the layers of a confined column, and rtol/10)
+         = e_space + e_time,  to first order in both errors:
+    e_space = F(mesh/2; the fit's time steps) - F_coarse   (a replay of the fit's grids)
+    e_time  = F(the fit's mesh; rtol/10) - F_coarse       (an adaptive run)
+           (the cross term, the change of the time error with the mesh, is of second order);
+           the two solves cost about a fifth of one at mesh/2 and rtol/10 (the indenter's
+           withdrawals take ~3.5x the steps at rtol/10, and each step ~5x the work at hf/2),
+           and the report names which part dominates (refine the mesh or the time tolerance)
     r_h  = (I - J J^+) e_h / sigma                   (J: the fit's weighted Jacobian, as in the
                                                       score test: what the parameters absorb)
     LM_h = ||r_h||^2 / c                              the chi^2 the refinement could remove
@@ -82,6 +89,9 @@ class MeshCheck:
     fine: dict = field(default_factory=dict)         # ... of the refinement
     rms: float = 0.0              # rms of e_h over the samples (observable units)
     max: float = 0.0
+    space_rms: float = 0.0        # rms of its parts e_space and e_time (module doc)
+    time_rms: float = 0.0
+    space_note: str = "on the fit's time steps"     # how e_space was solved
     potential: float = 0.0        # LM_h = ||r_h||^2 / c
     score: float = 0.0            # LM_refine (module doc)
     raw: float = 0.0              # ||r_h||^2 before the correlation's inflation
@@ -129,7 +139,9 @@ class MeshCheck:
 
     def to_dict(self) -> dict:
         return {"coarse": self.coarse, "fine": self.fine, "mesh_error_rms": self.rms,
-                "mesh_error_max": self.max, "LM_h": self.potential, "LM_refine": self.score,
+                "mesh_error_max": self.max, "mesh_error_space_rms": self.space_rms,
+                "mesh_error_time_rms": self.time_rms, "space_part": self.space_note,
+                "LM_h": self.potential, "LM_refine": self.score,
                 "refine_step": self.step, "LM_h_white": self.raw, "variance_inflation": self.inflation, "serial_correlation": list(self.serial_correlation),
                 "chi2_drop_on_these_data": self.chi2_drop, "best_move": self.best,
                 "best_LM": self.best_statistic, "ratio": self.ratio,
@@ -161,17 +173,20 @@ class Refinement:
         self.competitive, self.rule = competitive, rule
         self._banks: dict = {}
 
-    def bank(self, coarse):
-        """A ForwardBank over ``coarse``'s experiment one refinement finer (same executor and
-        journal; the journal keys its solves by their options)."""
+    def banks(self, coarse) -> tuple:
+        """(space, time): ForwardBanks over ``coarse``'s experiment one refinement finer in the
+        mesh (same rtol) and in the time tolerance (same mesh), with its executor and journal
+        (the journal keys its solves by their options)."""
         key = id(coarse)
         if key not in self._banks:
             from ngcart.loop.sensitivity import ForwardBank
-            options = finer_options(coarse.experiment, coarse.options)
-            self._banks[key] = (coarse, ForwardBank(
-                coarse.experiment, options, rtol=coarse.rtol / TIME_FACTOR, newton_tol=coarse.newton_tol,
-                jit=coarse.jit, executor=coarse.executor, journal=coarse.journal))
-        return self._banks[key][1]
+
+            def bank(options, rtol):
+                return ForwardBank(coarse.experiment, options, rtol=rtol, newton_tol=coarse.newton_tol,
+                                   jit=coarse.jit, executor=coarse.executor, journal=coarse.journal)
+            self._banks[key] = (coarse, bank(finer_options(coarse.experiment, coarse.options), coarse.rtol),
+                                bank(coarse.options, coarse.rtol / TIME_FACTOR))
+        return self._banks[key][1:]
 
     def check(self, fit, best, *, log=None) -> MeshCheck:
         """The mesh check of ``fit`` against its best significant move ``best`` (a Candidate)."""
@@ -180,26 +195,60 @@ class Refinement:
         if fit.bank is None:
             out.skipped = "the fit has no forward bank"
             return out
-        fine_bank = self.bank(fit.bank)
-        out.coarse, out.fine = _resolution(fit.bank), _resolution(fine_bank)
-        fm = fine_bank.get(fit.kinematics, fit.effects, fit.options)
+        space_bank, time_bank = self.banks(fit.bank)
+        out.coarse = _resolution(fit.bank)
+        out.fine = {"options": _resolution(space_bank)["options"], "rtol": time_bank.rtol}
         try:
-            pred = fm.predict(dict(fit.values), adapt=True)
+            e_space, out.space_note = _space_part(space_bank, fit)
+            fm = time_bank.get(fit.kinematics, fit.effects, fit.options)
+            e_time = _part(fm, fit, fm.predict(dict(fit.values), adapt=True))
         except SolverError as e:
             out.error = f"the finer solve failed: {e}"
             if log:
                 log(f"mesh check: {out.error}")
             return out
-        e_h = np.concatenate([_at(fm, i, p, t) - c for i, (p, t, c)
-                              in enumerate(zip(pred, fit.times, fit.prediction))])
-        out.rms, out.max = float(np.sqrt(np.mean(e_h ** 2))), float(np.max(np.abs(e_h)))
+        e_h = e_space + e_time
+        out.rms, out.max = _rms(e_h), float(np.max(np.abs(e_h)))
+        out.space_rms, out.time_rms = _rms(e_space), _rms(e_time)
         _statistics(out, fit, e_h, best)
         if log:
             log(f"mesh check ({_describe(out.coarse)} -> {_describe(out.fine)}): mesh error "
-                f"{out.rms:.3g} {fit.unit} rms, LM_h = {out.potential:.1f}, LM_refine = "
+                f"{out.rms:.3g} {fit.unit} rms (space {out.space_rms:.3g} {out.space_note}, time "
+                f"{out.time_rms:.3g}), LM_h = {out.potential:.1f}, LM_refine = "
                 f"{out.score:.1f} against LM = "
                 f"{out.best_statistic:.1f} of {out.best}" + (" (rival)" if out.rival else ""))
         return out
+
+
+def _rms(e) -> float:
+    return float(np.sqrt(np.mean(e ** 2)))
+
+
+def _part(fm, fit, pred) -> np.ndarray:
+    """The finer prediction ``pred`` of ``fm`` minus the fit's, at the fit's sample times."""
+    return np.concatenate([_at(fm, i, p, t) - c for i, (p, t, c)
+                           in enumerate(zip(pred, fit.times, fit.prediction))])
+
+
+def _space_part(bank, fit) -> tuple:
+    """(e_space, how it was solved): the finer mesh replaying the fit's time grids (a step
+    whose contact active set cycles on the other mesh is cut: ForwardModel.replay); where the
+    replay still fails, the finer mesh adapts its own steps at the fit's rtol (then e_space also
+    holds the difference of two grids' time errors of that tolerance)."""
+    fm = bank.get(fit.kinematics, fit.effects, fit.options)
+    if all(g is not None for g in fit.grids):
+        fm.grids = [np.array(g, float) for g in fit.grids]
+        try:
+            e = _part(fm, fit, fm.replay(dict(fit.values)))
+            cut = sum(t.stats.get("cutbacks", 0) for t in fm.trajectories)
+            steps = sum(len(g) - 1 for g in fit.grids)
+            return e, "on the fit's time steps" + (f" ({cut} of {steps} cut where the contact active "
+                                                    "set cycled on the finer mesh)" if cut else "")
+        except SolverError as e:
+            note = f"adaptive: the replay of the fit's time steps failed ({e})"
+    else:
+        note = "adaptive: the fit has no time grids"
+    return _part(fm, fit, fm.predict(dict(fit.values), adapt=True)), note
 
 
 def _at(fm, i, pred, times) -> np.ndarray:

@@ -24,9 +24,10 @@ is left that no move explains), unless it is significantly correlated from sampl
 no larger than the noise (rms/noise <= CORRELATED_NOISE_RMS: correlated noise, reported with its
 lag-1 correlation), else "noise".  The score tests allow for serially correlated noise
 (:mod:`ngcart.loop.serial`).  Before a significant move is named, the mesh's own error is
-scored as its rival (:mod:`ngcart.loop.meshcheck`: one forward solve at a finer resolution):
-when refining could remove about as much chi^2 as the move, the verdict is "resolution" (re-run
-finer before reading effects) and no effect is named; ``refine=False`` skips the check.
+scored as its rival (:mod:`ngcart.loop.meshcheck`: the fitted model on a finer mesh and at a
+finer time tolerance): when refining could remove about as much chi^2 as the move, the verdict
+is "resolution" (re-run finer before reading effects) and no effect is named; ``refine=False``
+skips the check.
 """
 from __future__ import annotations
 

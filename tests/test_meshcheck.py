@@ -81,24 +81,32 @@ def test_the_command_line_switches_the_check_off(tmp_path):
         assert parser().parse_args(base + ["--no-mesh-check"]).no_mesh_check is True
 
 
+def one_finer_solve(res, best):
+    """The mesh check's statistics of ``res`` from one solve at the finer mesh and rtol/10."""
+    import numpy as np
+    from ngcart.loop.meshcheck import TIME_FACTOR, MeshCheck, _statistics
+    bank = ForwardBank(res.experiment, finer_options(res.experiment, res.bank.options),
+                       rtol=res.bank.rtol / TIME_FACTOR)
+    fm = bank.get(res.kinematics, res.effects, res.options)
+    e = np.concatenate([p - c for p, c in zip(fm.predict(dict(res.values)), res.prediction)])
+    out = MeshCheck(best=best.name, best_statistic=best.statistic, rms=float(np.sqrt(np.mean(e ** 2))))
+    _statistics(out, res, e, best)
+    return out
+
+
 def test_the_mesh_error_in_two_parts_is_the_error_of_one_finer_solve(fits):
     """e_h = e_space (the finer mesh on the fit's time steps) + e_time (rtol/10 on the fit's
     mesh) against one solve at both (twice the layers, rtol/10): to first order the same error.
     Measured 2026-12-25: rms 0.022154 vs 0.022201 N (0.2 %), LM_refine 97257 vs 96643 (0.6 %);
     asserted to 2 % and 5 %.  The coarse column's error is spatial (4 layers of order 1)."""
-    import numpy as np
-    from ngcart.loop.meshcheck import TIME_FACTOR, Refinement, _statistics, MeshCheck
+    from ngcart.loop.meshcheck import Refinement
     res = fits[0.0, 1e-4]
     best = diagnose(res, candidates=CANDIDATES, refine=False).best
     m = Refinement().check(res, best)
     assert m.computed and m.space_note == "on the fit's time steps"
     assert m.space_rms > 20 * m.time_rms
-    one = ForwardBank(res.experiment, finer_options(res.experiment, COARSE), rtol=res.bank.rtol / TIME_FACTOR)
-    fm = one.get(res.kinematics, res.effects, res.options)
-    e = np.concatenate([p - c for p, c in zip(fm.predict(dict(res.values)), res.prediction)])
-    joint = MeshCheck(best=best.name, best_statistic=best.statistic)
-    _statistics(joint, res, e, best)
-    assert m.rms == pytest.approx(float(np.sqrt(np.mean(e ** 2))), rel=0.02)
+    joint = one_finer_solve(res, best)
+    assert m.rms == pytest.approx(joint.rms, rel=0.02)
     assert m.score == pytest.approx(joint.score, rel=0.05)
     assert m.potential == pytest.approx(joint.potential, rel=0.05)
 
@@ -109,8 +117,7 @@ def test_the_indenters_mesh_error_in_two_parts_agrees_with_one_finer_solve():
     model fitted at h 1 mm): the finer mesh replays the fit's steps, cutting those whose contact
     active set cycles there; rms and LM_h of e_h agree with one solve at h/2, rtol/10 to 5 %
     (measured at h 0.5, 2026-12-25: 0.00991 vs 0.00996 N/mm, LM_h 148.0 vs 153.3)."""
-    import numpy as np
-    from ngcart.loop.meshcheck import TIME_FACTOR, MeshCheck, Refinement, _statistics
+    from ngcart.loop.meshcheck import Refinement
     from ngcart.verification.hidden import (HiddenCase, builtin_effects, indentation_available,
                                             indentation_experiment, synthetic)
     if not indentation_available():
@@ -125,10 +132,6 @@ def test_the_indenters_mesh_error_in_two_parts_agrees_with_one_finer_solve():
     best = diagnose(res, candidates=builtin_effects(), refine=False).best
     m = Refinement().check(res, best)
     assert m.computed and m.space_note.startswith("on the fit's time steps"), m.space_note
-    one = ForwardBank(data, finer_options(data, options), rtol=1e-3 / TIME_FACTOR)
-    fm = one.get(res.kinematics, res.effects, res.options)
-    e = np.concatenate([p - c for p, c in zip(fm.predict(dict(res.values)), res.prediction)])
-    joint = MeshCheck(best=best.name, best_statistic=best.statistic)
-    _statistics(joint, res, e, best)
-    assert m.rms == pytest.approx(float(np.sqrt(np.mean(e ** 2))), rel=0.05)
+    joint = one_finer_solve(res, best)
+    assert m.rms == pytest.approx(joint.rms, rel=0.05)
     assert m.potential == pytest.approx(joint.potential, rel=0.05)

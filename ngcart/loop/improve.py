@@ -10,14 +10,14 @@ next is not competitive (its score statistic below half the passing one's).  Eve
 through the identifiability gate (:mod:`ngcart.loop.gate`: likelihood-ratio test, confidence
 intervals of the new parameters, correlations, and the leave-one-run-out error of
 :mod:`ngcart.loop.crossval`; the model before the move is held to the lower bound its own
-residual gives when the move's held-out error lies below it, and its held-out fits are not run).  Among the moves that pass, the lowest AIC wins — unless a move of
-*another effect* also passes within ``AMBIGUOUS_AIC`` and predicts the held-out runs about as
-well: then the stage is *ambiguous*, nothing is added, and both are reported with what would
-separate them.  Once a refit leaves only noise, a contender with more free parameters is not
-refitted (at the noise floor it could lower AIC only by fitting noise), nor another form of the
-same effect (the answer "this effect" stands; forms that tie at the noise floor are not
-identifiable).  A contender that cannot tie the best passing move on AIC is not finished: no
-held-out fits once its refit ends AMBIGUOUS_AIC above it, and with a coarse level no fine fit
+residual gives when the move's held-out error lies below it, and its held-out fits are not
+run).  Among the moves that pass, the lowest AIC wins — unless a move of *another effect* also
+passes within ``AMBIGUOUS_AIC`` and predicts the held-out runs about as well: then the stage is
+*ambiguous*, nothing is added, and both are reported with what would separate them.
+Once a refit leaves only noise, a contender with more free parameters is not refitted (at the
+noise floor it could lower AIC only by fitting noise), nor another form of the same effect
+(the answer "this effect" stands; forms that tie at the noise floor are not identifiable).
+A contender that cannot tie the best passing move on AIC is not finished: no held-out fits once its refit ends AMBIGUOUS_AIC above it, and with a coarse level no fine fit
 once its coarse fit bounds the fine chi^2 above that (:mod:`ngcart.loop.multilevel`, Screening).  A stage whose model holds a scanned nuisance (a relaxation time) and still
 misses something is first refitted from the nuisance's other scan values (a *restart*): a
 refit that ended in a local basin leaves a misfit a spurious effect would absorb.

@@ -12,7 +12,7 @@ the fit mesh's error: docs/febio_control.md).  So before a move is named, the di
     e_space = F(mesh/2; the fit's time steps) - F_coarse   (a replay of the fit's grids)
     e_time  = F(the fit's mesh; rtol/10) - F_coarse       (an adaptive run)
            (the cross term, the change of the time error with the mesh, is of second order);
-           the two solves cost about a fifth of one at mesh/2 and rtol/10 (the indenter's
+           the two solves cost about half of one at mesh/2 and rtol/10 (the indenter's
            withdrawals take ~3.5x the steps at rtol/10, and each step ~5x the work at hf/2),
            and the report names which part dominates (refine the mesh or the time tolerance)
     r_h  = (I - J J^+) e_h / sigma                   (J: the fit's weighted Jacobian, as in the
@@ -239,13 +239,15 @@ def _space_part(bank, fit) -> tuple:
     if all(g is not None for g in fit.grids):
         fm.grids = [np.array(g, float) for g in fit.grids]
         try:
-            e = _part(fm, fit, fm.replay(dict(fit.values)))
+            e_space = _part(fm, fit, fm.replay(dict(fit.values)))
+        except SolverError as err:
+            note = f"adaptive: the replay of the fit's time steps failed ({err})"
+        else:
             cut = sum(t.stats.get("cutbacks", 0) for t in fm.trajectories)
             steps = sum(len(g) - 1 for g in fit.grids)
-            return e, "on the fit's time steps" + (f" ({cut} of {steps} cut where the contact active "
-                                                    "set cycled on the finer mesh)" if cut else "")
-        except SolverError as e:
-            note = f"adaptive: the replay of the fit's time steps failed ({e})"
+            return e_space, "on the fit's time steps" + (
+                f" ({cut} of {steps} cut where the contact active set cycled on the finer mesh)"
+                if cut else "")
     else:
         note = "adaptive: the fit has no time grids"
     return _part(fm, fit, fm.predict(dict(fit.values), adapt=True)), note

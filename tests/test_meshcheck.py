@@ -96,18 +96,23 @@ def one_finer_solve(res, best):
 
 def test_the_mesh_error_in_two_parts_is_the_error_of_one_finer_solve(fits):
     """e_h = e_space (the finer mesh on the fit's time steps) + e_time (rtol/10 on the fit's
-    mesh) against one solve at both (twice the layers, rtol/10): to first order the same error.
+    mesh), asked for, against one solve at both (twice the layers, rtol/10): to first order the
+    same error; the default for a confined column is that one solve.
     Measured 2026-12-25: rms 0.022154 vs 0.022201 N (0.2 %), LM_refine 97257 vs 96643 (0.6 %);
     asserted to 2 % and 5 %.  The coarse column's error is spatial (4 layers of order 1)."""
     from ngcart.loop.meshcheck import Refinement
     res = fits[0.0, 1e-4]
     best = diagnose(res, candidates=CANDIDATES, refine=False).best
-    m = Refinement().check(res, best)
+    m = Refinement(split=True).check(res, best)
     assert m.computed and m.space_note == "on the fit's time steps"
     assert m.space_rms > 20 * m.time_rms
     joint = one_finer_solve(res, best)
     assert m.rms == pytest.approx(joint.rms, rel=0.02)
     assert m.score == pytest.approx(joint.score, rel=0.05)
+    # a confined column is solved once at both by default (twice the unknowns: SPLIT_UNKNOWNS)
+    once = Refinement().check(res, best)
+    assert once.space_note == "one solve at both" and once.space_rms is None
+    assert once.rms == pytest.approx(joint.rms, rel=1e-9) and once.score == pytest.approx(joint.score, rel=1e-9)
     assert m.potential == pytest.approx(joint.potential, rel=0.05)
 
 

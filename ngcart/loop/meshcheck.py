@@ -12,9 +12,11 @@ the fit mesh's error: docs/febio_control.md).  So before a move is named, the di
     e_space = F(mesh/2; the fit's time steps) - F_coarse   (a replay of the fit's grids)
     e_time  = F(the fit's mesh; rtol/10) - F_coarse       (an adaptive run)
            (the cross term, the change of the time error with the mesh, is of second order);
-           the two solves cost about half of one at mesh/2 and rtol/10 (the indenter's
-           withdrawals take ~3.5x the steps at rtol/10, and each step ~5x the work at hf/2),
-           and the report names which part dominates (refine the mesh or the time tolerance)
+           on a 2D mesh the two solves cost about half of one at mesh/2 and rtol/10 (the
+           indenter's withdrawals take ~3.5x the steps at rtol/10, and each step ~5x the work
+           at hf/2), and the report names which part dominates (refine the mesh or the time
+           tolerance); a confined column (layers doubled: twice the unknowns, a step's work
+           small beside the step count) is solved once at both (SPLIT_UNKNOWNS)
     r_h  = (I - J J^+) e_h / sigma                   (J: the fit's weighted Jacobian, as in the
                                                       score test: what the parameters absorb)
     LM_h = ||r_h||^2 / c                              the chi^2 the refinement could remove
@@ -61,6 +63,16 @@ LAMBDA_MAX = 2.0
 #: the finer resolution: element size / layers by this factor, time tolerance by TIME_FACTOR
 SPACE_FACTOR = 2
 TIME_FACTOR = 10.0
+#: the check solves e_space and e_time apart when the finer mesh has at least this many times
+#: the unknowns (with s the step-count ratio of rtol/10, c the work ratio of a step, the split
+#: costs s + c against c s: it pays when (c - 1)(s - 1) > 1, i.e. for a 2D mesh halved)
+SPLIT_UNKNOWNS = 3
+
+
+def unknowns_factor(experiment) -> int:
+    """About how many times the unknowns the mesh of :func:`finer_options` has: a confined
+    column's layers doubled, SPACE_FACTOR; a 2D mesh's element size halved, its square."""
+    return SPACE_FACTOR if experiment.test.kind == "confined-compression" else SPACE_FACTOR ** 2
 
 
 def finer_options(experiment, options):
@@ -89,8 +101,8 @@ class MeshCheck:
     fine: dict = field(default_factory=dict)         # ... of the refinement
     rms: float = 0.0              # rms of e_h over the samples (observable units)
     max: float = 0.0
-    space_rms: float = 0.0        # rms of its parts e_space and e_time (module doc)
-    time_rms: float = 0.0
+    space_rms: float | None = None    # rms of its parts e_space and e_time (module doc; None:
+    time_rms: float | None = None     # solved once at both)
     space_note: str = "on the fit's time steps"     # how e_space was solved
     potential: float = 0.0        # LM_h = ||r_h||^2 / c
     score: float = 0.0            # LM_refine (module doc)
@@ -167,16 +179,18 @@ class Refinement:
     """The finer forward models of the loop's banks, built once per bank and shared by every
     diagnosis of one run of the loop (:func:`check` builds a new one when given none)."""
 
-    def __init__(self, *, competitive: float = COMPETITIVE, rule: str = "score"):
+    def __init__(self, *, competitive: float = COMPETITIVE, rule: str = "score", split: bool | None = None):
+        """``split``: solve e_space and e_time apart (True), once at both (False), or by
+        SPLIT_UNKNOWNS (None)."""
         if rule not in RULES:
             raise ValueError(f"mesh-check rule {rule!r} is not one of {RULES}")
-        self.competitive, self.rule = competitive, rule
+        self.competitive, self.rule, self.split = competitive, rule, split
         self._banks: dict = {}
 
     def banks(self, coarse) -> tuple:
-        """(space, time): ForwardBanks over ``coarse``'s experiment one refinement finer in the
-        mesh (same rtol) and in the time tolerance (same mesh), with its executor and journal
-        (the journal keys its solves by their options)."""
+        """(space, time, both): ForwardBanks over ``coarse``'s experiment one refinement finer
+        in the mesh (same rtol), in the time tolerance (same mesh) and in both, with its
+        executor and journal (the journal keys its solves by their options)."""
         key = id(coarse)
         if key not in self._banks:
             from ngcart.loop.sensitivity import ForwardBank
@@ -184,8 +198,9 @@ class Refinement:
             def bank(options, rtol):
                 return ForwardBank(coarse.experiment, options, rtol=rtol, newton_tol=coarse.newton_tol,
                                    jit=coarse.jit, executor=coarse.executor, journal=coarse.journal)
-            self._banks[key] = (coarse, bank(finer_options(coarse.experiment, coarse.options), coarse.rtol),
-                                bank(coarse.options, coarse.rtol / TIME_FACTOR))
+            finer = finer_options(coarse.experiment, coarse.options)
+            self._banks[key] = (coarse, bank(finer, coarse.rtol), bank(coarse.options, coarse.rtol / TIME_FACTOR),
+                                bank(finer, coarse.rtol / TIME_FACTOR))
         return self._banks[key][1:]
 
     def check(self, fit, best, *, log=None) -> MeshCheck:
@@ -195,26 +210,32 @@ class Refinement:
         if fit.bank is None:
             out.skipped = "the fit has no forward bank"
             return out
-        space_bank, time_bank = self.banks(fit.bank)
-        out.coarse = _resolution(fit.bank)
-        out.fine = {"options": _resolution(space_bank)["options"], "rtol": time_bank.rtol}
+        space_bank, time_bank, both_bank = self.banks(fit.bank)
+        out.coarse, out.fine = _resolution(fit.bank), _resolution(both_bank)
+        split = self.split if self.split is not None else unknowns_factor(fit.experiment) >= SPLIT_UNKNOWNS
         try:
-            e_space, out.space_note = _space_part(space_bank, fit)
-            fm = time_bank.get(fit.kinematics, fit.effects, fit.options)
-            e_time = _part(fm, fit, fm.predict(dict(fit.values), adapt=True))
+            if split:
+                e_space, out.space_note = _space_part(space_bank, fit)
+                fm = time_bank.get(fit.kinematics, fit.effects, fit.options)
+                e_time = _part(fm, fit, fm.predict(dict(fit.values), adapt=True))
+                e_h = e_space + e_time
+                out.space_rms, out.time_rms = _rms(e_space), _rms(e_time)
+            else:
+                fm = both_bank.get(fit.kinematics, fit.effects, fit.options)
+                e_h = _part(fm, fit, fm.predict(dict(fit.values), adapt=True))
+                out.space_note = "one solve at both"
         except SolverError as e:
             out.error = f"the finer solve failed: {e}"
             if log:
                 log(f"mesh check: {out.error}")
             return out
-        e_h = e_space + e_time
         out.rms, out.max = _rms(e_h), float(np.max(np.abs(e_h)))
-        out.space_rms, out.time_rms = _rms(e_space), _rms(e_time)
         _statistics(out, fit, e_h, best)
         if log:
+            parts = (f" (space {out.space_rms:.3g} {out.space_note}, time {out.time_rms:.3g})"
+                     if split else "")
             log(f"mesh check ({_describe(out.coarse)} -> {_describe(out.fine)}): mesh error "
-                f"{out.rms:.3g} {fit.unit} rms (space {out.space_rms:.3g} {out.space_note}, time "
-                f"{out.time_rms:.3g}), LM_h = {out.potential:.1f}, LM_refine = "
+                f"{out.rms:.3g} {fit.unit} rms{parts}, LM_h = {out.potential:.1f}, LM_refine = "
                 f"{out.score:.1f} against LM = "
                 f"{out.best_statistic:.1f} of {out.best}" + (" (rival)" if out.rival else ""))
         return out

@@ -74,6 +74,8 @@ class _Propagator:
 
     def step(self, inverse, free):
         """Advance every sensitivity by one accepted step (call before the history shifts)."""
+        if not self.names:              # a replay that only wants the cut steps (ForwardModel.replay)
+            return
         prob = self.problem
         x = prob.gf.vec
         if self._mask is None or self._mask[0] is not free:

@@ -76,9 +76,9 @@ def held_out_bound(fit) -> HeldOut | None:
     if len(fit.experiment.runs) < 2:
         return None
     out = HeldOut(bound=True)
-    for run, m, p in zip(fit.experiment.runs, fit.measured, fit.prediction):
-        n = int(len(m))
-        chi2 = BOUND_FRACTION * float(np.sum(((np.asarray(m) - np.asarray(p)) / fit.noise) ** 2))
+    for run, res in zip(fit.experiment.runs, fit.residual):
+        n = int(len(res))
+        chi2 = BOUND_FRACTION * float(np.sum((res / fit.noise) ** 2))
         out.runs.append({"name": run.name, "n_points": n, "chi2": chi2,
                          "rms_over_noise": math.sqrt(chi2 / n) if n else math.nan})
     return out

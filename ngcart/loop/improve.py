@@ -178,7 +178,7 @@ class _Loop:
         (the gate's comparison is then decided, the fits not run), else the held-out fits."""
         if cur.held_out is not None and not cur.held_out.bound:
             return cur.held_out
-        bound = cur.held_out or held_out_bound(cur.fit)
+        bound = cur.held_out if cur.held_out is not None else held_out_bound(cur.fit)
         if after is not None and bound is not None and after.rms_over_noise < bound.rms_over_noise:
             return bound
         return self.held_out(cur.fit)

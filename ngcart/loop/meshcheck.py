@@ -187,21 +187,19 @@ class Refinement:
         self.competitive, self.rule, self.split = competitive, rule, split
         self._banks: dict = {}
 
-    def banks(self, coarse) -> tuple:
-        """(space, time, both): ForwardBanks over ``coarse``'s experiment one refinement finer
-        in the mesh (same rtol), in the time tolerance (same mesh) and in both, with its
-        executor and journal (the journal keys its solves by their options)."""
-        key = id(coarse)
+    def bank(self, coarse, *, space: bool = True, time: bool = True):
+        """A ForwardBank over ``coarse``'s experiment one refinement finer in the mesh
+        (``space``) and/or in the time tolerance (``time``), with its executor and journal (the
+        journal keys its solves by their options); built once per bank and kind."""
+        key = (id(coarse), space, time)
         if key not in self._banks:
             from ngcart.loop.sensitivity import ForwardBank
-
-            def bank(options, rtol):
-                return ForwardBank(coarse.experiment, options, rtol=rtol, newton_tol=coarse.newton_tol,
-                                   jit=coarse.jit, executor=coarse.executor, journal=coarse.journal)
-            finer = finer_options(coarse.experiment, coarse.options)
-            self._banks[key] = (coarse, bank(finer, coarse.rtol), bank(coarse.options, coarse.rtol / TIME_FACTOR),
-                                bank(finer, coarse.rtol / TIME_FACTOR))
-        return self._banks[key][1:]
+            options = finer_options(coarse.experiment, coarse.options) if space else coarse.options
+            rtol = coarse.rtol / TIME_FACTOR if time else coarse.rtol
+            self._banks[key] = (coarse, ForwardBank(coarse.experiment, options, rtol=rtol,
+                                                    newton_tol=coarse.newton_tol, jit=coarse.jit,
+                                                    executor=coarse.executor, journal=coarse.journal))
+        return self._banks[key][1]
 
     def check(self, fit, best, *, log=None) -> MeshCheck:
         """The mesh check of ``fit`` against its best significant move ``best`` (a Candidate)."""
@@ -210,18 +208,19 @@ class Refinement:
         if fit.bank is None:
             out.skipped = "the fit has no forward bank"
             return out
-        space_bank, time_bank, both_bank = self.banks(fit.bank)
-        out.coarse, out.fine = _resolution(fit.bank), _resolution(both_bank)
         split = self.split if self.split is not None else unknowns_factor(fit.experiment) >= SPLIT_UNKNOWNS
+        out.coarse = _resolution(fit.bank)
+        out.fine = {"options": _resolution(self.bank(fit.bank, time=False))["options"],
+                    "rtol": fit.bank.rtol / TIME_FACTOR}
         try:
             if split:
-                e_space, out.space_note = _space_part(space_bank, fit)
-                fm = time_bank.get(fit.kinematics, fit.effects, fit.options)
+                e_space, out.space_note = _space_part(self.bank(fit.bank, time=False), fit)
+                fm = self.bank(fit.bank, space=False).get(fit.kinematics, fit.effects, fit.options)
                 e_time = _part(fm, fit, fm.predict(dict(fit.values), adapt=True))
                 e_h = e_space + e_time
                 out.space_rms, out.time_rms = _rms(e_space), _rms(e_time)
             else:
-                fm = both_bank.get(fit.kinematics, fit.effects, fit.options)
+                fm = self.bank(fit.bank).get(fit.kinematics, fit.effects, fit.options)
                 e_h = _part(fm, fit, fm.predict(dict(fit.values), adapt=True))
                 out.space_note = "one solve at both"
         except SolverError as e:

@@ -27,15 +27,21 @@ NAMES = ("E", "k0", "nu")
 TOL = {"small": 1e-6, "finite": 3e-4}
 
 
-@pytest.mark.parametrize("kin, effects", [("small", ()), ("finite", ("strain_permeability",))])
+#: the effects' parameters checked besides NAMES (a depth-dependent modulus: NGSolve's symbolic
+#: Diff of these plane-strain forms was 7-120 % off, which the residual difference replaced)
+EXTRA = {"strain_permeability": ("M",), "depth_modulus": ("depth_s",)}
+
+
+@pytest.mark.parametrize("kin, effects", [("small", ()), ("finite", ("strain_permeability",)),
+                                          ("small", ("depth_modulus",))])
 def test_indenter_force_sensitivities_match_central_differences(kin, effects):
     mesh = geometries.indentation_strip(8.0, 1.5, maxh=0.4, fine_maxh=0.2, fine_zone=(-1.6, 1.6),
                                         fine_depth=0.5)
-    values = dict(E=0.44, nu=0.125, k0=0.02943, **({"M": 3.0} if effects else {}))
+    values = dict(E=0.44, nu=0.125, k0=0.02943, **({"M": 3.0} if "strain_permeability" in effects else {}))
     model = Biphasic(kin, effects=effects, **values)
     prob = IndentationProblem(mesh, model, radius=5.0, thickness=1.5, order=1)
     hist = LoadHistory(np.array([0.0, 1.0, 3.0]), np.array([0.0, 0.1, 0.1]))
-    names = NAMES + (("M",) if effects else ())
+    names = NAMES + sum((EXTRA[e] for e in effects), ())
     tl = TangentLinear(prob, names)
     base = integrate(prob, hist, control="displacement", rtol=1e-2, newton_tol=1e-11, tangent=tl)
     for n in names:

@@ -6,17 +6,18 @@ sensitivity s_n = dx_n/dtheta solves
     J_n s_n = -( dR_n/dtheta + c1 dR/du_{n-1} s_{n-1} + c2 dR/du_{n-2} s_{n-2} ),
 
 with J_n the Newton tangent at the converged state: its factorisation is reused (one back
-substitution per parameter and step).  dR/dtheta is the residual form of the model's integrands
-differentiated symbolically with ``cf.Diff(parameter)`` (forms built once); the history terms
+substitution per parameter and step).  dR/dtheta is a residual difference in the parameter at
+the converged state (:class:`TangentLinear`); the history terms
 are the directional derivatives of the volumetric history c1 vol(u1) + c2 vol(u2) of the BDF
 mass balance.  Effects whose terms carry internal variables (extra residuals or step energies,
 e.g. viscoelasticity) are not supported: :func:`supported` says so and callers use finite
-differences.  The accuracy is that of the Newton solution (1e-10 relative increments).
+differences.  The accuracy is that of the Newton solution (1e-10 relative increments) and of
+the residual difference that gives dR/dtheta (:class:`TangentLinear`).
 """
 from __future__ import annotations
 
 import numpy as np
-from ngsolve import BilinearForm, GridFunction, Parameter, Variation, dx
+from ngsolve import BilinearForm, GridFunction, Parameter, dx
 
 from ngcart.physics.effects.base import Effect
 from ngcart.physics.kinematics import Kinematics, displacement_gradient
@@ -101,25 +102,42 @@ class _Propagator:
 
 
 class TangentLinear(_Propagator):
-    """Sensitivities of the solution of ``problem`` to the model parameters ``names``."""
+    """Sensitivities of the solution of ``problem`` to the model parameters ``names``.
+
+    dR_n/dtheta by a central residual difference at the converged state, (R(x_n; theta + h) -
+    R(x_n; theta - h)) / 2h with h = PARAM_STEP x max(|theta|, |default|) (two residual
+    evaluations per parameter and step; truncation ~h^2, round-off ~1e-12 relative).  Not
+    NGSolve's symbolic ``cf.Diff(parameter)``: on the indenter's plane-strain forms with a
+    depth-dependent modulus the derivative of the energy (matrix - p vol) differed from the sum
+    of its terms' derivatives, dR/dE by 2.6 %, the force sensitivities to the depth parameters
+    by 7-120 % of their peak (NGSolve 6.2.2608; tests/test_tangent_indentation.py)."""
+
+    #: relative parameter step of the central residual difference
+    PARAM_STEP = 1e-4
 
     def __init__(self, problem, names):
         if not supported(problem.model, problem.fc):
             raise ValueError("tangent-linear sensitivities need effects without internal "
                              "variables; use finite differences")
-        fc, X = problem.fc, problem.X
-        terms = fc.integrands()
-        self.forms = {}
-        for name in names:
-            P = problem.model.P[name]
-            a = BilinearForm(X)
-            a += Variation(terms["energy"].Diff(P).Compile() * dx)
-            a += terms["darcy"].Diff(P).Compile() * dx
-            self.forms[name] = a
+        cat = problem.model.catalog
+        self._scale = {n: abs(cat[n].default) or 1.0 for n in names}
+        self._r = problem.gf.vec.CreateVector()
         super().__init__(problem, names)
 
     def _param_rhs(self, name, x):
-        self.forms[name].Apply(x, self._rhs)
+        P = self.problem.model.P[name]
+        v = P.Get()
+        h = self.PARAM_STEP * max(abs(v), self._scale[name])
+        try:
+            P.Set(v + h)
+            self.problem.a.Apply(x, self._rhs)
+            P.Set(v - h)
+            self.problem.a.Apply(x, self._r)
+        finally:
+            P.Set(v)
+        r = self._rhs.FV().NumPy()
+        r -= self._r.FV().NumPy()
+        r /= 2 * h
 
 
 class NullReplay(_Propagator):

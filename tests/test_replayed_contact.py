@@ -113,6 +113,9 @@ def test_a_fit_ending_on_a_replayed_grid_is_solved_again_so_its_moves_can_be_sco
     from ngcart.verification.hidden import HiddenCase, synthetic
     if not own_grid:
         monkeypatch.setattr(objective.Objective, "own_grid", lambda self, theta: False)
+    # the moves by difference quotients (as for a fitted model with internal variables): the
+    # null replay follows the recorded states and needs no perturbed run
+    monkeypatch.setattr(ForwardModel, "replay_supported", lambda self, other=None: False)
     options = MeshOptions(order=1, maxh=1.0)
     case = HiddenCase("replayed end point", indentation_experiment((2.0, 5.0), hold=10.0, unload=True),
                       ("fibrils",), dict(E=0.5, k0=0.02, K=3.5), dict(E=0.4, k0=0.03), noise=0.002,
@@ -129,3 +132,45 @@ def test_a_fit_ending_on_a_replayed_grid_is_solved_again_so_its_moves_can_be_sco
         assert d.best.effect == "fibrils"          # measured: score 3364 against viscoelastic's 2571
     else:                           # the defect the re-solve removes (this case reproduces it)
         assert d.verdict == "incomplete"
+
+
+def test_the_null_replay_of_the_indenter_is_the_tangent_linear_derivative():
+    """The moves' sensitivities replayed along the fitted model's recorded states and contact
+    sets (ForwardModel.null_columns: each move's parameter term by one residual replay, then one
+    factorisation per step for all moves), fibrils fitted, 2 and 5 s indentation with
+    withdrawal, h 1 mm, against an independent derivative of each moved structure at its null:
+    its own tangent-linear run (a Newton solve with the parameter term from a central residual
+    difference) for add strain_permeability and add depth_modulus, a forward difference
+    following the settled sets for add viscoelastic (internal variables, no tangent-linear
+    run).  Agreement to 1e-4 of each column's peak (measured 2.1e-5, 2.3e-5 and 9.6e-5; the
+    difference quotient's own error near the withdrawal is ~1e-4); moves batched or alone give
+    the same columns to round-off; a recorded model with internal variables is not replayed."""
+    from ngcart.loop.sensitivity import ForwardBank
+    from ngcart.physics.model import catalog
+    exp = indentation_experiment((2.0, 5.0), hold=10.0, unload=True)
+    bank = ForwardBank(exp, MeshOptions(order=1, maxh=1.0), rtol=1e-3)
+    values = dict(E=0.5, k0=0.02, K=3.5)
+    fitted = bank.get("small", ("fibrils",))
+    base = fitted.predict(values, adapt=True)
+    records = fitted.record(values)
+    requests = []
+    for extra, name in (("strain_permeability", "M"), ("depth_modulus", "depth_s"), ("viscoelastic", "g1")):
+        fm = bank.get("small", ("fibrils", extra))
+        fm.grids = [g.copy() for g in fitted.grids]
+        at = dict(fm.model.values, **values)
+        at[name] = catalog(("fibrils", extra))[name].null
+        assert fm.replay_supported(fitted)
+        requests.append((fm, at, (name,), (1e-6,)))
+    assert not fitted.replay_supported(requests[2][0])      # viscoelastic recorded: not replayed
+    cols = fitted.null_columns(values, requests, records)
+    alone = fitted.null_columns(values, requests[1:2], records)
+    assert max(np.max(np.abs(a - b)) for a, b in zip(cols[1], alone[0])) < 1e-12
+    for (fm, at, names, _), col in zip(requests, cols):
+        if names == ("g1",):
+            h = 1e-6
+            pert = fm.predict(dict(at, g1=h), adapt=False, follow=True)
+            ref = [((a - b) / h)[:, None] for a, b in zip(pert, base)]
+        else:
+            _, ref = fm.tangent_jacobian(at, names, adapt=False, follow=True)
+        a, b = np.concatenate([c[:, 0] for c in col]), np.concatenate([r[:, 0] for r in ref])
+        assert np.max(np.abs(a - b)) < 1e-4 * np.max(np.abs(b)), names

@@ -175,6 +175,13 @@ class ActiveSetNewton(Newton):
     def _factorise(self, free, key):          # the base class's hook (unused by solve below)
         return self._factor(free)
 
+    def jacobian(self, free, key):
+        """The exact tangent at the current state and frozen set, factorised (a replayed
+        step's: :class:`ngcart.fem.tangent.StoredReplay`); never cached, the contact set and the
+        state decide it."""
+        self._tangent_at = None                # not a chord tangent of the next solve
+        return self._factor(free, exact=True), True
+
     @property
     def last_inverse(self):
         """The factorised tangent at the converged state (re-assembled exactly if the last one

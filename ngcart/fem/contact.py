@@ -164,6 +164,8 @@ class CylinderContact:
         mesh) instead of those of the current state; False (nothing changed) when it does not
         give the recorded flags here."""
         dofs = self._surface_dofs
+        if getattr(self, "_frozen", None) is None:
+            self.freeze_active_set()            # the flags' layout (a replay solves nothing first)
         if settled.values.shape != dofs.shape or settled.size != self._frozen.size:
             return False
         x = self.gf.vec.FV().NumPy()

@@ -28,8 +28,8 @@ Hooks with defaults here, overridden where a device needs them:
   configure_run(run)     per-run set-up before a run (its conditions, the pre-step)
   state_dict()/load_state(state)  what evolves during a run (checkpoints)
   invalidate_jacobian()  forget a lagged tangent (at checkpoints: resumed runs repeat the path)
-  supports_null_replay   whether the stepper may replay recorded states with the cached
-                         tangent of :meth:`newton` (:class:`ngcart.fem.tangent.NullReplay`)
+  supports_null_replay   whether the stepper may replay recorded states with the tangent of
+                         :meth:`newton` factorised there (:class:`ngcart.fem.tangent.StoredReplay`)
 """
 from __future__ import annotations
 
@@ -75,7 +75,7 @@ class Device(SwellingDevice):
     conditions / pre_swell: the test's experiment conditions and the free-swelling pre-step.
     """
 
-    #: the stepper may replay recorded states with this device's cached tangents
+    #: the stepper may replay recorded states with this device's tangents
     supports_null_replay = True
 
     def __init__(self, mesh, model, *, order: int, axisymmetric: bool, thickness: float,

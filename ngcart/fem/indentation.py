@@ -237,8 +237,9 @@ class IndentationProblem(CylinderContact, Device):
             return ActiveSetNewton(self, tol=tol)
         return Newton(self, tol=tol, linear=False)     # the tangent changes with the contact
 
-    #: the cached tangents of a linear model do not serve: they change with the contact set
-    supports_null_replay = False
+    #: recorded states replay with their recorded contact sets; the tangent is factorised at
+    #: every replayed step (it changes with the set and, through the gap, with the state)
+    supports_null_replay = True
 
     # -- degrees of freedom -----------------------------------------------------------------
     def free_dofs(self, force_control: bool):

@@ -182,10 +182,11 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     ``problem.state_dict()``) for the caller to store when it chooses.  resume: such a state
     (or its :meth:`StepperState.to_dict`); the integration continues from it as if it had not
     stopped.
-    record: a list that gets (state vector, residual vector at it) of every accepted step.
+    record: a list that gets (state vector, residual vector at it, the contact active set it
+    settled on or None) of every accepted step.
     replay: such a list, with ``times`` its grid and a ``tangent``: no Newton iteration, every
-    step takes the recorded state and the tangent factorised there
-    (:class:`ngcart.fem.tangent.NullReplay`).
+    step takes the recorded state (frozen with its recorded active set) and what the tangent
+    factorises there (:class:`ngcart.fem.tangent.ParameterTerms`, ``StoredReplay``).
     settled: with ``times``, the :attr:`Trajectory.settled` of the run that made the grid: each
     step's contact active set starts from (and is accepted at the violation of) that run's.
     grid_cutbacks: with ``times``, a grid step whose Newton solve fails is cut back by 4 up to this
@@ -255,7 +256,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         else:
             h = grid[gi + 1] - t
         q = 1 if len(st.seg_ts) < 3 else order
-        inverse = None                  # the replayed step's tangent (else Newton's last one)
+        inverse = None                  # the replayed step's tangent
         for cut in range(max_cutbacks + 1 if grid is None else grid_cutbacks + 1):
             tn = t + h
             theta, c1, c2 = _bdf(q, h, st.dt_prev)
@@ -277,6 +278,9 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             key = (round(theta, 14), round(h, 14), force_control, tuple(problem.model.values.values()))
             if replay is not None:
                 x[:] = replay[st.steps][0]
+                if replay[st.steps][2] is not None and not problem.seed_active_set(replay[st.steps][2]):
+                    raise SolverError(f"the recorded contact active set of the step to t = {tn:.6g} s "
+                                      "does not freeze here: the replay needs the recording's mesh")
                 inverse = tangent.factorisation(newton, free, key)
                 rep = NewtonReport(converged=True)
                 break
@@ -320,10 +324,14 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         st.t = t = tn
         st.steps += 1
         if record is not None:
-            record.append((x.copy(), newton.res.FV().NumPy().copy()))
+            # the residual at the accepted state itself (Newton's last one may precede its
+            # last correction) and the active set it holds with
+            res = problem.gf.vec.CreateVector()
+            problem.a.Apply(problem.gf.vec, res)
+            record.append((x.copy(), res.FV().NumPy().copy(), rep.settled))
         sets.append(rep.settled)
         if tangent is not None:
-            tangent.step(newton.last_inverse if inverse is None else inverse, free)
+            tangent.step(inverse if replay is not None else newton.last_inverse, free)
         problem.accept()
         watch(t)
         st.accepted(t, h, x, obs, problem, rep.iterations)

@@ -13,6 +13,10 @@ mass balance.  Effects whose terms carry internal variables (extra residuals or 
 e.g. viscoelasticity) are not supported: :func:`supported` says so and callers use finite
 differences.  The accuracy is that of the Newton solution (1e-10 relative increments) and of
 the residual difference that gives dR/dtheta (:class:`TangentLinear`).
+
+The null replay (:class:`ParameterTerms`, then :class:`StoredReplay`) gives the sensitivities
+of moved structures at their nulls -- which reproduce a recorded model -- along that model's
+recorded states, with no Newton iteration (the score tests of ngcart.loop.moves).
 """
 from __future__ import annotations
 
@@ -140,45 +144,69 @@ class TangentLinear(_Propagator):
         r /= 2 * h
 
 
-class NullReplay(_Propagator):
-    """Sensitivity to one parameter ``name`` at its null, along states recorded from the model
-    the null reproduces (``replay``: per step (state x_n, residual R(x_n)) of that model,
-    ``integrate(..., record=...)``); the problem's model sits at null + ``step`` (a value step)
-    for the whole replay, so internal variables (e.g. a viscoelastic branch's stress history)
-    evolve along the recorded states as they would to first order in ``step``.
+class ParameterTerms:
+    """Pass one of the null replay: along states recorded from the model a null reproduces
+    (``replay``: per step (state x_n, residual R(x_n), contact set) of that model,
+    ``integrate(..., record=...)``), the parameter term of every step,
 
-    dR_n/d value = (R(x_n; null + step) - R_null(x_n)) / step, from one residual evaluation:
-    exact for a residual affine in the parameter (a branch amplitude, a modulus), O(step)
-    otherwise; the tangent J_n is factorised at x_n (cached when the model is linear).  Cost per
-    step: one residual, one history form, one back-substitution -- no Newton iteration, where a
-    finite-difference run re-solves every step (ngcart.loop.moves uses it for the score tests)."""
+        dR_n/d value = (R(x_n; null + step) - R_null(x_n)) / step,
 
-    def __init__(self, problem, name, step: float, replay, *, recorded=None, newton_tol=None):
-        self.value_step, self.replay = float(step), replay
-        #: the problem the states were recorded with: when its model is linear its factorised
-        #: tangents (cached by step coefficients) are this one's at the null, to O(step)
-        self.recorded, self.newton_tol = recorded, newton_tol
-        self._k = 0
-        super().__init__(problem, (name,))
+    one residual evaluation of the moved structure (its model sits at null + ``step`` for the
+    whole replay, so internal variables, e.g. a viscoelastic branch's stress history, evolve
+    along the recorded states as they would to first order in ``step``): exact for a residual
+    affine in the parameter (a branch amplitude, a modulus), O(step) otherwise.  No
+    factorisation and no solve: :class:`StoredReplay` takes the terms of many moves through one
+    factorised tangent per step.  The stepper's ``tangent`` in a replay (``integrate(...,
+    replay=..., tangent=...)``)."""
+
+    def __init__(self, problem, step: float, replay):
+        self.problem, self.value_step, self.replay = problem, float(step), replay
+        self._r = problem.gf.vec.CreateVector()
+        self.reset()
+
+    def reset(self):
+        self.terms, self._k = [], 0
 
     def factorisation(self, newton, free, key):
-        """The factorised tangent of the step (``key``: the stepper's cache key)."""
-        base = self.recorded
-        if base is None or not base.model.linear:
-            return newton.jacobian(free, key)[0]
-        for mine, theirs in ((self.problem.theta, base.theta), (self.problem.c1, base.c1),
-                             (self.problem.c2, base.c2), (self.problem.dt, base.dt)):
-            theirs.Set(mine.Get())
-        return base.newton(self.newton_tol).jacobian(
-            free, key[:3] + (tuple(base.model.values.values()),))[0]
+        return None                         # nothing is solved in this pass
+
+    def step(self, inverse, free):
+        self.problem.a.Apply(self.problem.gf.vec, self._r)
+        r = self._r.FV().NumPy().copy()
+        r -= self.replay[self._k][1]
+        r /= self.value_step
+        self.terms.append(r)
+        self._k += 1
+
+
+class StoredReplay(_Propagator):
+    """Pass two of the null replay: the sensitivities to every parameter term in ``terms``
+    (name -> the per-step terms of :class:`ParameterTerms`) along the recorded states of this
+    problem's model -- the model the nulls reproduce, whose tangent J_n is theirs at the null --
+    with the tangent factorised once per step at the recorded state (and contact set) and
+    shared by all.  Cost per step: one factorisation, and per term one history form and one
+    back-substitution; no Newton iteration (a difference quotient re-solves every step of
+    every move).  The recorded model must carry no internal variables (:func:`supported`):
+    their history would couple the steps beyond the displacement history propagated here."""
+
+    def __init__(self, problem, terms: dict):
+        if not supported(problem.model, problem.fc):
+            raise ValueError("a null replay needs a recorded model without internal variables")
+        self.terms = terms
+        super().__init__(problem, tuple(terms))
+
+    def factorisation(self, newton, free, key):
+        """The tangent of the replayed step at the recorded state (``key``: the stepper's cache
+        key, which serves where the tangent depends on the step coefficients only)."""
+        return newton.jacobian(free, key)[0]
 
     def reset(self):
         super().reset()
         self._k = 0
 
     def _param_rhs(self, name, x):
-        self.problem.a.Apply(x, self._rhs)
-        r = self._rhs.FV().NumPy()
-        r -= self.replay[self._k][1]
-        r /= self.value_step
+        self._rhs.FV().NumPy()[:] = self.terms[name][self._k]
+
+    def step(self, inverse, free):
+        super().step(inverse, free)
         self._k += 1

@@ -35,9 +35,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ngcart.io.errors import SolverError
 from ngcart.loop.forward import solve_ahead
 from ngcart.loop.meshcheck import Refinement
-from ngcart.loop.moves import fit_records, moves_for, replayed_solves, score
+from ngcart.loop.moves import fit_records, moves_for, replayed_nulls, replayed_solves, score
 from ngcart.loop.phases import EARLY_END, LATE_END, PHASES, phase_labels
 from ngcart.loop.serial import lag1
 from ngcart.loop.stats import format_p, whiteness
@@ -228,6 +229,10 @@ def diagnose(fit, *, candidates=None, alpha: float = ALPHA, check_null: bool = F
         # the moves' perturbed runs as one batch of tasks (the same solves, the workers kept busy)
         ahead = replayed_solves(fit, moves)
         solve_ahead(ahead)
+    try:
+        records.batch(replayed_nulls(fit, moves))     # every replayed column in one replay
+    except SolverError as e:                          # each move then replays alone (and fails alone)
+        note(f"the moves' null replay in one batch failed ({e}); replaying them one by one")
     cands = [score(fit, m, check_null=check_null, log=note, records=records) for m in moves]
     for fm, _ in ahead:
         fm.drop_ahead()

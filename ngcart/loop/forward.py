@@ -207,52 +207,84 @@ class ForwardModel:
 
     # -- sensitivities at a null by replay ---------------------------------------------------
     def replay_supported(self, other: "ForwardModel | None" = None) -> bool:
-        """True when :meth:`null_jacobian` applies: a platen device solved by the plain Newton
-        (no contact active set), a start that does not depend on the parameters, stored grids
-        for every run, and (``other``: the model whose records are replayed) the same unknowns."""
+        """True when :meth:`null_columns` of ``other`` (the model whose records are replayed)
+        serves this moved structure: a device that replays recorded states, a start that does
+        not depend on the parameters, stored grids for every run, the same unknowns, and a
+        recorded model without internal variables (ngcart.fem.tangent.StoredReplay)."""
         from ngcart.fem.setups import pre_swells
+        from ngcart.fem.tangent import supported
         if any(g is None for g in self.grids) or pre_swells(self.experiment.test, self.model):
             return False
         prob = self.problem
         if not prob.supports_null_replay:
             return False
-        return other is None or (other.problem.ndof == prob.ndof and other.problem.blocks == prob.blocks)
+        return other is None or (other.problem.ndof == prob.ndof and other.problem.blocks == prob.blocks
+                                 and supported(other.model, other.problem.fc))
 
     def record(self, values: dict) -> list:
-        """Per run the (state, residual) of every step on the stored grids at ``values``, solved
-        in this process (what :meth:`null_jacobian` of a moved structure replays)."""
+        """Per run the (state, residual, contact set) of every step on the stored grids at
+        ``values``, following the sets the grids' runs settled on, solved in this process (what
+        :meth:`null_columns` replays)."""
         self.model.set(**values)
         out = []
+        sets = self.settled_sets(self.grids)       # the steps' contact sets (active-set devices)
         for i in range(len(self.experiment.runs)):
             rec = []
-            self._integrate(i, self.grids[i], None, record=rec)
+            self._integrate(i, self.grids[i], None, record=rec, settled=sets[i])
             out.append(rec)
         return out
 
-    def null_jacobian(self, values: dict, names, steps, records, recorded=None) -> list:
-        """Per run d prediction / d value of each of ``names`` at ``values`` -- where they sit at
-        nulls that reproduce the model whose :meth:`record` is ``records`` -- by replaying its
-        states (:class:`ngcart.fem.tangent.NullReplay`, value steps ``steps``) on the stored
-        grids: no Newton iteration.  ``recorded``: the forward model that recorded them (its
-        factorised tangents serve when its model is linear).  Shape per run (n_samples_i, len(names))."""
-        from ngcart.fem.tangent import NullReplay
-        names = tuple(names)
-        out = [np.zeros((len(self.sample_times(i)), len(names))) for i in range(len(self.experiment.runs))]
-        try:
+    def null_columns(self, values: dict, requests, records) -> list:
+        """The sensitivities of moved structures at their nulls, which reproduce this model at
+        ``values`` (``records()``: its :meth:`record`), by replaying its states on its grids:
+        ``requests`` = [(moved forward model, its values at the null, names, value steps)];
+        returns per request per run d prediction / d value, shape (n_samples_i, len(names)).
+        Per run, each request's parameter terms are one residual replay of its structure
+        (:class:`ngcart.fem.tangent.ParameterTerms`), then every term goes through this model's
+        tangent, factorised once per step (:class:`ngcart.fem.tangent.StoredReplay`): no Newton
+        iteration, one factorisation per step for all the requests.  With remote runs (every
+        request's on the same executor) each run is one task that records its own states."""
+        nrun = len(self.experiment.runs)
+        if self.remote is not None and all(fm.remote is not None and fm.remote.executor is self.remote.executor
+                                           for fm, _, _, _ in requests):
+            sets = self.settled_sets(self.grids)
+            moved = [(fm.remote.token, fm.remote.recipe, at, tuple(names), tuple(steps))
+                     for fm, at, names, steps in requests]
+            tasks = [(self.remote.token, self.remote.recipe, self.remote.indices[i], dict(self.model.values, **values),
+                      self.grids[i], sets[i], moved) for i in range(nrun)]
+            order = sorted(range(nrun), key=lambda i: -len(self.grids[i]))
+            per_run = [None] * nrun
+            for k, res in zip(order, self.remote.executor.map(null_remote_run, [tasks[i] for i in order])):
+                per_run[k] = res
+        else:
+            recs = records()
+            per_run = [self.null_run(i, self.grids[i], values, requests, recs[i]) for i in range(nrun)]
+        return [[per_run[i][q] for i in range(nrun)] for q in range(len(requests))]
+
+    def null_run(self, i: int, grid, values: dict, requests, records) -> list:
+        """:meth:`null_columns` of run ``i`` (grid ``grid``, ``records`` its recorded steps):
+        per request the array (n_samples_i, len(names))."""
+        from ngcart.fem.tangent import ParameterTerms, StoredReplay
+        out = [np.zeros((len(self.sample_times(i)), len(names))) for _, _, names, _ in requests]
+        terms = {}
+        for q, (fm, at, names, steps) in enumerate(requests):
             for j, (name, h) in enumerate(zip(names, steps)):
-                self.model.set(**dict(values, **{name: values[name] + h}))
-                key = ("null", name)
-                if key not in self._tangents:          # its forms are built once
-                    self._tangents[key] = NullReplay(
-                        self.problem, name, h, records[0], newton_tol=self.newton_tol,
-                        recorded=None if recorded is None else recorded.problem)
-                tl = self._tangents[key]
-                for i in range(len(self.experiment.runs)):
-                    tl.value_step, tl.replay = h, records[i]
-                    traj = self._integrate(i, self.grids[i], tl, replay=records[i])
-                    out[i][:, j] = self._sensitivity_columns(traj, tl, (name,), i)[:, 0]
-        finally:
-            self.model.set(**values)
+                fm.model.set(**dict(at, **{name: at[name] + h}))
+                try:
+                    pt = ParameterTerms(fm.problem, h, records)
+                    fm._integrate(i, grid, pt, replay=records)
+                finally:
+                    fm.model.set(**at)
+                terms[f"{q}:{j}"] = pt.terms
+        if not terms:
+            return out
+        prop = StoredReplay(self.problem, terms)
+        self.model.set(**values)
+        traj = self._integrate(i, grid, prop, replay=records)
+        cols = self._sensitivity_columns(traj, prop, prop.names, i)
+        for k, key in enumerate(prop.names):
+            q, j = (int(c) for c in key.split(":"))
+            out[q][:, j] = cols[:, k]
         return out
 
     def _solve_all(self, adapt: bool, names, follow: bool = False) -> list:
@@ -468,10 +500,9 @@ class RemoteRuns:
         return out
 
 
-def solve_remote_run(task):
-    """Executor task: (trajectory, prediction, Jacobian) of one run (see :class:`RemoteRuns`)."""
+def _worker_model(token, recipe) -> ForwardModel:
+    """The worker's forward model of ``recipe`` (see :class:`RemoteRuns`), built once."""
     from ngcart.loop.executor import worker_cache
-    token, recipe, i, values, grid, names, settled = task
 
     def build():
         from ngcart.physics.model import Biphasic
@@ -479,6 +510,24 @@ def solve_remote_run(task):
         model = Biphasic(kin, effects, options=effect_options or None)
         return ForwardModel(experiment, model, options, rtol=rtol, newton_tol=newton_tol, jit=jit)
 
-    fm = worker_cache(("forward", token), build)
+    return worker_cache(("forward", token), build)
+
+
+def solve_remote_run(task):
+    """Executor task: (trajectory, prediction, Jacobian) of one run (see :class:`RemoteRuns`)."""
+    token, recipe, i, values, grid, names, settled = task
+    fm = _worker_model(token, recipe)
     fm.model.set(**values)
     return fm.solve_run(i, grid, names, settled)
+
+
+def null_remote_run(task):
+    """Executor task: :meth:`ForwardModel.null_run` of one run, whose states the worker records
+    first (following the run's settled contact sets)."""
+    token, recipe, i, values, grid, settled, moved = task
+    fm = _worker_model(token, recipe)
+    fm.model.set(**values)
+    records = []
+    fm._integrate(i, grid, None, record=records, settled=settled)
+    requests = [(_worker_model(t, r), at, names, steps) for t, r, at, names, steps in moved]
+    return fm.null_run(i, grid, values, requests, records)

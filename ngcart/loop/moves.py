@@ -21,9 +21,10 @@ A move changes the model structure and frees parameters; each is scored by the s
 
 Sensitivities of the prediction to the tested parameters come from the fit's own states: the
 moved structure at the null reproduces them, so its sensitivity recursion runs along the
-recorded states and the tangents factorised there, with no Newton iteration
-(:meth:`ngcart.loop.forward.ForwardModel.null_jacobian`; the parameter term by one residual
-difference), where the device allows it (platen devices); else from finite differences on the
+recorded states (with their contact sets) and the fitted model's tangents factorised there,
+with no Newton iteration (:meth:`ngcart.loop.forward.ForwardModel.null_columns`; the parameter
+term by one residual difference; one factorisation per step for every move of a diagnosis),
+where the fitted model carries no internal variables; else from finite differences on the
 fit's frozen time grids with a forward model of the moved structure (built once per structure
 in the fit's ForwardBank).  A parameter whose prediction leaves its null only quadratically
 (``Param.null_order`` 2, e.g. the Donnan pressure ~ c_F0^2) is tested in q = (value - null)^2,
@@ -331,7 +332,7 @@ def score(fit, move: Move, *, check_null: bool = False, log=None, records=None) 
     """Score test of ``move`` against the fitted model ``fit`` (see the module doc);
     ``records``: see :func:`_score_at` (default: computed here when a replay applies)."""
     params = catalog(move.effects, move.options)
-    records = records or fit_records(fit)
+    records = records if records is not None else fit_records(fit)
     name, values = _scanned(move, params) if not move.blend else (None, ())
     if not values:
         return _score_at(fit, move, check_null=check_null, log=log, records=records)
@@ -379,16 +380,85 @@ def _quadratic_column(fm, values, name, prm, base, jac, j):
 REPLAY_STEP = 1e-6
 
 
-def fit_records(fit):
-    """A callable returning (once computed, then cached) the fit's states on its grids (see
-    :meth:`ngcart.loop.forward.ForwardModel.record`): what the score tests replay."""
-    cache = []
+class FitRecords:
+    """The fit's states on its grids (:meth:`ngcart.loop.forward.ForwardModel.record`, solved
+    once when first needed) and the moves' sensitivities replayed along them
+    (:meth:`~ngcart.loop.forward.ForwardModel.null_columns`): :meth:`batch` computes many moves'
+    columns in one replay (one factorisation per step for all), :meth:`columns` returns one."""
 
-    def get():
-        if not cache:
-            cache.append(fit.forward().record(fit.values))
-        return cache[0]
-    return get
+    def __init__(self, fit):
+        self.fit, self._records, self._columns = fit, None, {}
+
+    def __call__(self) -> list:
+        if self._records is None:
+            self._records = self.fit.forward().record(self.fit.values)
+        return self._records
+
+    @staticmethod
+    def _key(request) -> tuple:
+        fm, values, names, steps = request
+        return id(fm), tuple(sorted(values.items())), tuple(names), tuple(steps)
+
+    def _full(self, request) -> tuple:
+        """The request with every value of its model (a worker's model starts at defaults)."""
+        fm, values, names, steps = request
+        return fm, dict(fm.model.values, **values), names, steps
+
+    def batch(self, requests) -> None:
+        """Replay the columns of ``requests`` ((moved forward model, values, names, steps)) not
+        yet computed, together."""
+        todo = [r for r in requests if self._key(r) not in self._columns]
+        if not todo:
+            return
+        cols = self.fit.forward().null_columns(self.fit.values, [self._full(r) for r in todo], self)
+        for r, c in zip(todo, cols):
+            self._columns[self._key(r)] = c
+
+    def columns(self, fm, values, names, steps) -> list:
+        """Per run d prediction / d value of ``names`` of the moved structure ``fm`` at its null
+        ``values`` (value steps ``steps``), shape (n_samples_i, len(names))."""
+        request = (fm, values, tuple(names), tuple(steps))
+        self.batch([request])
+        return self._columns.pop(self._key(request))
+
+
+def fit_records(fit) -> FitRecords:
+    """The :class:`FitRecords` of ``fit``: what the score tests replay."""
+    return FitRecords(fit)
+
+
+def _null_request(fit, move: Move, fm, params, values: dict):
+    """The null-replay request (fm, values, names, value steps) of ``move`` at ``values``, or
+    None where its sensitivities come from difference quotients (no parameter of null order 1,
+    or a structure whose null the fit's records cannot replay)."""
+    linear = [n for n in move.tested if params[n].null_order != 2]
+    fitted = fit.bank.get(fit.kinematics, fit.effects, fit.options)
+    if not linear or not fm.replay_supported(fitted):
+        return None
+    dv = Space(move.tested, params, values, linear=True).dvalue_dtheta(values)
+    return fm, dict(values), tuple(linear), tuple(REPLAY_STEP * dv[move.tested.index(n)] for n in linear)
+
+
+def _starts(move: Move, params) -> list[dict]:
+    """The values a move is scored at: its start, or one per scan value of its nuisance."""
+    name, scan = _scanned(move, params) if not move.blend else (None, ())
+    return [dict(move.start, **{name: v}) for v in scan] or [dict(move.start)]
+
+
+def replayed_nulls(fit, moves) -> list[tuple]:
+    """The null-replay requests of the score tests of ``moves`` (:func:`_null_request`): what a
+    diagnosis replays in one batch (:meth:`FitRecords.batch`)."""
+    out = []
+    for move in moves:
+        if not move.tested or move.blend:
+            continue
+        params = catalog(move.effects, move.options)
+        fm = fit.forward(move.effects, move.options)
+        for start in _starts(move, params):
+            req = _null_request(fit, move, fm, params, start)
+            if req is not None:
+                out.append(req)
+    return out
 
 
 def replayed_solves(fit, moves) -> list[tuple]:
@@ -397,20 +467,17 @@ def replayed_solves(fit, moves) -> list[tuple]:
     the fit's states): what a diagnosis solves ahead in one batch
     (:func:`ngcart.loop.forward.solve_ahead`).  Mirrors :func:`_score_at` without check_null."""
     out = []
-    fitted = fit.bank.get(fit.kinematics, fit.effects, fit.options)
     for move in moves:
         if not move.tested:
             continue
         params = catalog(move.effects, move.options)
-        name, scan = _scanned(move, params) if not move.blend else (None, ())
         fm = fit.forward(move.effects, move.options)
-        for start in ([dict(move.start, **{name: v}) for v in scan] or [dict(move.start)]):
+        for start in _starts(move, params):
             if move.blend:
                 out.append((fm, start))
                 continue
             values = dict(fm.model.values, **start)
-            linear = [n for n in move.tested if params[n].null_order != 2]
-            if not (linear and fm.replay_supported(fitted)):
+            if _null_request(fit, move, fm, params, start) is None:
                 out += [(fm, v) for v in fd_points(values, Space(move.tested, params, values, linear=True))]
             for n in move.tested:
                 if params[n].null_order == 2:
@@ -447,7 +514,7 @@ def _difference_quotients(fm, values, space, params, move, base, log) -> list:
 def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=None) -> Candidate:
     """The score test of ``move`` with its nuisances at ``move.start``; ``records`` (from
     :func:`fit_records`): the sensitivities replay the fit's states instead of re-solving
-    (:meth:`ngcart.loop.forward.ForwardModel.null_jacobian`), where the structure allows it."""
+    (:meth:`FitRecords.columns`), where the structure allows it."""
     runs = [len(t) for t in fit.times]
     n = sum(runs)
     empty = [np.zeros(k) for k in runs]
@@ -473,13 +540,11 @@ def _score_at(fit, move: Move, *, check_null: bool = False, log=None, records=No
             # of the difference quotient; check_null replays the null to verify that (one more run)
             base = fm.predict(values, adapt=False, follow=True) if check_null else fit.prediction
             dv = space.dvalue_dtheta(values)
-            linear_names = [n for n in move.tested if params[n].null_order != 2]
-            fitted = fit.bank.get(fit.kinematics, fit.effects, fit.options)
-            if linear_names and records is not None and fm.replay_supported(fitted):
+            req = _null_request(fit, move, fm, params, values) if records is not None else None
+            if req is not None:
                 # replay the fit's states: d prediction / d theta with theta steps REPLAY_STEP
-                cols = fm.null_jacobian(values, linear_names,
-                                        [REPLAY_STEP * dv[move.tested.index(n)] for n in linear_names],
-                                        records(), fitted)
+                linear_names = req[2]
+                cols = records.columns(*req)
                 jac = [np.zeros((len(b), len(move.tested))) for b in base]
                 for k, tested in enumerate(linear_names):
                     j = move.tested.index(tested)

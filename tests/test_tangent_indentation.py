@@ -24,16 +24,19 @@ NAMES = ("E", "k0", "nu")
 #: M 5.4e-6, largest at the end of the ramp: the force is only piecewise smooth in the stiffness
 #: there (a perturbation moves the contact edge across collocation points), so the central
 #: difference is not the one-sided derivative the frozen active set gives.
-TOL = {"small": 1e-6, "finite": 3e-4}
+#: Fibrils (2026-12-25): E, nu, K ~1e-7, k0 3.2e-6 -- the tension-only switch, like the contact
+#: edge in finite strain, makes the force only piecewise smooth.
+TOL = {"small": 1e-6, "finite": 3e-4, "fibrils": 1e-4}
 
 
-#: the effects' parameters checked besides NAMES (a depth-dependent modulus: NGSolve's symbolic
-#: Diff of these plane-strain forms was 7-120 % off, which the residual difference replaced)
-EXTRA = {"strain_permeability": ("M",), "depth_modulus": ("depth_s",)}
+#: the effects' parameters checked besides NAMES (NGSolve's symbolic Diff of these plane-strain
+#: forms, which the residual difference replaced, was off by 7-120 % for depth_s, and dR/dK by
+#: 3.4 % at the residual)
+EXTRA = {"strain_permeability": ("M",), "depth_modulus": ("depth_s",), "fibrils": ("K",)}
 
 
 @pytest.mark.parametrize("kin, effects", [("small", ()), ("finite", ("strain_permeability",)),
-                                          ("small", ("depth_modulus",))])
+                                          ("small", ("depth_modulus",)), ("small", ("fibrils",))])
 def test_indenter_force_sensitivities_match_central_differences(kin, effects):
     mesh = geometries.indentation_strip(8.0, 1.5, maxh=0.4, fine_maxh=0.2, fine_zone=(-1.6, 1.6),
                                         fine_depth=0.5)
@@ -55,4 +58,4 @@ def test_indenter_force_sensitivities_match_central_differences(kin, effects):
         model.set(**{n: v0})
         fd = (sides[0] - sides[1]) / (2 * h)
         err = np.max(np.abs(fd - np.asarray(tl.force[n]))) / np.max(np.abs(fd))
-        assert err < TOL[kin], f"{kin} d force/d{n}: {err:.2e}"
+        assert err < TOL["fibrils" if "fibrils" in effects else kin], f"{kin} d force/d{n}: {err:.2e}"

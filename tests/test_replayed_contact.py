@@ -162,8 +162,8 @@ def test_the_null_replay_of_the_indenter_is_the_tangent_linear_derivative():
         assert fm.replay_supported(fitted)
         requests.append((fm, at, (name,), (1e-6,)))
     assert not fitted.replay_supported(requests[2][0])      # viscoelastic recorded: not replayed
-    cols = fitted.null_columns(values, requests, records)
-    alone = fitted.null_columns(values, requests[1:2], records)
+    cols = fitted.null_columns(values, requests, lambda: records)
+    alone = fitted.null_columns(values, requests[1:2], lambda: records)
     assert max(np.max(np.abs(a - b)) for a, b in zip(cols[1], alone[0])) < 1e-12
     for (fm, at, names, _), col in zip(requests, cols):
         if names == ("g1",):

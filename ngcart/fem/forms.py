@@ -101,8 +101,8 @@ def biphasic_integrands(fc: FormContext) -> dict:
 
     energy: a (pseudo-)energy whose Variation gives the solid and coupling residuals;
     history: c1 vol1 + c2 vol2 times q (no trial function); darcy: -theta k J C^-1 Grad p . Grad q;
-    residuals: the effects' extra residual integrands.  Used to build the residual form and,
-    differentiated with ``cf.Diff(parameter)``, its parameter sensitivities.
+    residuals: the effects' extra residual integrands.  Used to build the residual form (whose
+    differences in a parameter give the tangent-linear parameter terms, ngcart.fem.tangent).
     """
     model, kin, w, p, q = fc.model, fc.kin, fc.w, fc.p, fc.q
     vol_hist = fc.c1 * fc.kin_hist[0].vol + fc.c2 * fc.kin_hist[1].vol

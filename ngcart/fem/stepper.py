@@ -228,6 +228,7 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         raise ValueError("settled active sets need their time grid (times), one per step")
     if grid_cutbacks and (grid is None or replay is not None or record is not None):
         raise ValueError("grid_cutbacks need a replayed time grid (times) without record or replay")
+    rec_res = problem.gf.vec.CreateVector() if record is not None else None
     gi = 0                      # on a grid: the index of the grid point at or before t
     sets = []                   # the active set each accepted step settled on
     if resume is not None:
@@ -326,9 +327,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
         if record is not None:
             # the residual at the accepted state itself (Newton's last one may precede its
             # last correction) and the active set it holds with
-            res = problem.gf.vec.CreateVector()
-            problem.a.Apply(problem.gf.vec, res)
-            record.append((x.copy(), res.FV().NumPy().copy(), rep.settled))
+            problem.a.Apply(problem.gf.vec, rec_res)
+            record.append((x.copy(), rec_res.FV().NumPy().copy(), rep.settled))
         sets.append(rep.settled)
         if tangent is not None:
             tangent.step(inverse if replay is not None else newton.last_inverse, free)

@@ -202,6 +202,57 @@ def test_the_gain_stop_is_read_in_the_misfit_widened_standard_errors():
     assert "Gauss-Newton" in sol.message
 
 
+class RoughDecay(TangentDecay):
+    """TangentDecay whose prediction carries a step-like roughness in the parameters (as the
+    indenter's contact edge crossing nodes gives): a pattern along the data's own sensitivity
+    times a pseudo-random level (seeded by ``salt``) that changes on a grid of 1e-3 in the
+    values (~0.35 stderr in a); the sensitivities are the smooth model's."""
+
+    def __init__(self, salt: int):
+        super().__init__()
+        self.salt = salt
+
+    def tangent_jacobian(self, values, names, adapt=True, follow=False):
+        pred, jac = super().tangent_jacobian(values, names, adapt, follow)
+        cell = (self.salt, round(values["a"] / 1e-3), round(values["b"] / 1e-3))
+        level = np.random.default_rng(abs(hash(cell)) % 2 ** 32).normal()
+        return [p + f * 0.02 * level * np.exp(-T / 0.7) for f, p in zip((1.0, 0.5), pred)], jac
+
+
+def test_on_a_rough_chi2_the_fit_stops_where_the_steps_miss_their_prediction():
+    """A chi^2 rough at the 0.1-stderr scale: the Gauss-Newton gain need not fall below gain_tol
+    0.01, and the trust region shrinks on the roughness until scipy's xtol; the rough stop
+    (ROUGH_GAIN_TOL) ends where a step tried missed its linear prediction by more than the gain
+    left: within sqrt(0.1) stderr of where the fit ends without it, in far fewer evaluations
+    (six roughness patterns)."""
+    from ngcart.loop import objective as mod
+    from ngcart.loop.optimiser import minimise
+    measured = Decay().predict({"a": 2.0, "b": 0.7})
+    space = Space(("a", "b"), PARAMS, {"a": 1.0, "b": 1.0})
+    counts, fired = {0.0: 0, mod.ROUGH_GAIN_TOL: 0}, 0
+    for salt in range(6):
+        ends = {}
+        for rough in counts:
+            obj = Objective(RoughDecay(salt), space, {}, measured, 0.1, tangent=True)
+            lo, hi = obj.space.bounds()
+            th0 = obj.space.theta({"a": 1.0, "b": 1.0})
+            obj.residuals(th0)
+            old, mod.ROUGH_GAIN_TOL = mod.ROUGH_GAIN_TOL, rough
+            try:
+                sol = minimise(obj, th0, {"bounds": (lo, hi), "ftol": 1e-8, "xtol": 1e-8,
+                                          "max_nfev": 60, "verbose": 0}, 0.01)
+            finally:
+                mod.ROUGH_GAIN_TOL = old
+            J = obj.jacobian(sol.x)
+            ends[rough] = (sol.x, np.sqrt(np.diag(np.linalg.inv(J.T @ J))))
+            counts[rough] += obj.nfev
+            fired += rough > 0 and "rough" in (sol.message or "")
+        (x0, se), (x1, _) = ends[0.0], ends[mod.ROUGH_GAIN_TOL]
+        assert np.all(np.abs(x1 - x0) <= np.sqrt(mod.ROUGH_GAIN_TOL) * se)
+    assert fired >= 3
+    assert counts[mod.ROUGH_GAIN_TOL] < 0.5 * counts[0.0]
+
+
 class Gridded(Decay):
     """Decay that records whether each evaluation adapted its grids (adaptive runs set them)."""
 

@@ -35,7 +35,7 @@ from ngcart.fem.setups import MeshOptions
 from ngcart.io.errors import InputError, UnphysicalStateWarning
 from ngcart.io.tomlio import closest
 from ngcart.loop.covariance import GAMMA_GOOD, GAMMA_POOR, at_bounds, covariance, identifiability
-from ngcart.loop.objective import Broyden, Evaluation, ExactJacobian, Objective, fmt_values
+from ngcart.loop.objective import Broyden, Evaluation, ExactJacobian, Objective, fmt_values, gauss_newton_gain
 from ngcart.loop.optimiser import end_point, minimise, start_point
 from ngcart.loop.sensitivity import ForwardBank, Space
 from ngcart.loop.stats import information_criteria
@@ -151,6 +151,7 @@ class FitResult:
     sensitivity: str = ""
     bank: ForwardBank | None = None
     options: dict = field(default_factory=dict)   # effect name -> its options (e.g. its form)
+    gain: float | None = None    # the chi^2 drop a Gauss-Newton step at the optimum predicts
 
     # -- derived -----------------------------------------------------------------------------
     @property
@@ -231,7 +232,7 @@ class FitResult:
             "optimizer": {"method": "scipy.optimize.least_squares (trf)", "success": self.success,
                           "message": self.message, "nfev": self.nfev, "njev": self.njev,
                           "sensitivities": self.sensitivity,
-                          "wall_time_s": self.wall_time},
+                          "gauss_newton_gain": self.gain, "wall_time_s": self.wall_time},
             "log": list(self.log),
             **({"resolution": self.bank.resolution} if self.bank is not None
                and self.bank.resolution else {}),
@@ -404,6 +405,7 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
                      sizes=[p.size for p in measured],
                      tare=[run.data.tare_sd / sigma for run in experiment.runs])
     stderr = cov.stderr(space, final)
+    gain = gauss_newton_gain(J, r, np.array([not at_bound[n] for n in free], bool))
     ident = identifiability(free, J, cov.correlation, stderr, final, at_bound, cov.dead)
     note(f"end: {fmt_values(space.values(theta))}, rms/noise = {math.sqrt(chi2 / n):.3f} "
          f"({obj.summary()})")
@@ -418,7 +420,7 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         success=success, message=message, nfev=obj.nfev,
         njev=obj.njev, wall_time=time.perf_counter() - t0, log=messages,
         grids=[None if g is None else g.copy() for g in fm.grids], sensitivity=method, bank=bank,
-        options={k: dict(v) for k, v in effect_options.items() if k in effects and v})
+        options={k: dict(v) for k, v in effect_options.items() if k in effects and v}, gain=gain)
 
 
 def _free_names(free, spec_free, params) -> tuple:

@@ -9,13 +9,17 @@ errors, chi^2, the Jacobian) is the fine fit's.  Agreement check: the coarse opt
 within ``tolerance`` standard errors (of the fine fit) of the fine one in every free parameter;
 :class:`Multilevel` holds both fits, the gaps and the verdict.  A large
 disagreement means the coarse discretisation is not in the asymptotic range for this data, so
-the warm start bought nothing but the fine answer is still the fine fit's own.
+the warm start bought nothing but the fine answer is still the fine fit's own.  The coarse fit
+stops at a Gauss-Newton gain of COARSE_GAIN_TOL (within about 1 standard error of its optimum,
+where the caller's fits stop at ``gain_tol``: ngcart.loop.objective): its optimum is only the
+fine fit's start, and the two levels' optima differ by more than that wherever the check fails.
 :func:`two_level_refit` does the same for a refit of a fitted model (the loop's moves and
 restarts: ``improve(coarse=...)``), the start values and alternatives tried on the coarse level.
 
 Screening (``hopeless``): the fine residual at any parameters is the coarse one plus the
 discretisation difference d = fine - coarse prediction, so ||r_fine|| >= ||r_coarse|| - ||d||
 (triangle inequality) and the fine fit's chi^2 is at least (sqrt(chi^2_coarse) - ||d|| / sigma)^2,
+chi^2_coarse the coarse fit's minimum (its end point's chi^2 less the Gauss-Newton gain there),
 d measured at the coarse optimum and taken SCREEN_SAFETY times larger for the parameters between
 there and the fine optimum (not where the coarse optimum misleads, MISLED: there the two levels
 differ too much for the bound to be trusted).  A refit whose bound exceeds ``hopeless`` (the
@@ -52,11 +56,21 @@ class Multilevel:
                 + ("agrees" if self.agree else f"does NOT agree within {self.tolerance:g} stderr") + ")")
 
 
+#: the coarse fit's stopping gain (module doc; in the covariance's scale, as gain_tol)
+COARSE_GAIN_TOL = 1.0
+
+
+def coarse_stop(kw: dict) -> dict:
+    """The fit keywords ``kw`` for the coarse level: a Gauss-Newton stop of at least
+    COARSE_GAIN_TOL where ``kw`` asks for one."""
+    return dict(kw, gain_tol=max(kw["gain_tol"], COARSE_GAIN_TOL)) if kw.get("gain_tol") else dict(kw)
+
+
 def multilevel_fit(experiment, model, free=None, *, coarse, bank, tolerance: float = 1.0,
                    coarse_kw: dict | None = None, **kw):
     """Fit on the bank ``coarse``, then on ``bank`` from the coarse optimum: a :class:`Multilevel`."""
     t0 = time.perf_counter()
-    c = fit(experiment, model, free, bank=coarse, own_grid=False, **dict(kw, **(coarse_kw or {})))
+    c = fit(experiment, model, free, bank=coarse, own_grid=False, **dict(coarse_stop(kw), **(coarse_kw or {})))
     f = c.refit_spec(c.spec(), bank=bank, **kw)      # the same noise (it does not depend on the mesh)
     return _agreement(f, c, tolerance, t0)
 
@@ -87,7 +101,8 @@ def fine_chi2_bound(coarse: FitResult, at: FitResult) -> tuple[float, float]:
     """(lower bound of the fine fit's chi^2, ||d|| / sigma) from the coarse fit ``coarse`` and its
     optimum evaluated on the fine level ``at`` (module doc, "Screening")."""
     d = float(np.linalg.norm(at.weighted_residual - coarse.weighted_residual))
-    return max(0.0, math.sqrt(coarse.chi2) - SCREEN_SAFETY * d) ** 2, d
+    least = max(0.0, coarse.chi2 - (coarse.gain or 0.0))     # the coarse minimum, linearised
+    return max(0.0, math.sqrt(least) - SCREEN_SAFETY * d) ** 2, d
 
 
 def two_level_refit(fitted: FitResult, spec, *, coarse, alternatives=(), tolerance: float = 1.0,
@@ -98,7 +113,7 @@ def two_level_refit(fitted: FitResult, spec, *, coarse, alternatives=(), toleran
     :class:`Multilevel` whose fine fit is the refit; raises :class:`Screened` when the fine chi^2
     is bound to exceed ``hopeless`` (module doc)."""
     t0 = time.perf_counter()
-    c = fitted.refit_spec(spec, alternatives=alternatives, bank=coarse, own_grid=False, **kw)
+    c = fitted.refit_spec(spec, alternatives=alternatives, bank=coarse, own_grid=False, **coarse_stop(kw))
     # the coarse optimum on the fine level (its evaluation seeds the fine fit): where its misfit
     # is far above the coarse fit's, the coarse level does not represent the fine one and the
     # refit's own start values are tried on the fine level too

@@ -25,7 +25,13 @@ within sqrt(gain_tol) standard errors of the linearised optimum in every paramet
 a likelihood-ratio test or AIC resolves (both gain and tolerance in units of the covariance's
 scale max(1, reduced chi^2): with a visible misfit the standard errors and the gate's
 quasi-likelihood tests widen by it, and so does the stop): the fit stops there instead of letting the trust
-region shrink on the adaptive time steps' noise in chi^2.
+region shrink on the adaptive time steps' noise in chi^2.  Where chi^2 is rough at a larger scale
+(the indenter's contact edge crossing nodes: steps of ~0.1 stderr change chi^2 by ~0.1 of the
+scale, whatever the model predicts), the gain may never fall below gain_tol; so a point whose
+gain is below ROUGH_GAIN_TOL (within sqrt(0.1) = 0.32 stderr) also stops the fit when a step
+tried from the last accepted point (the one taken or one rejected) missed its linear
+prediction, | ||r(theta0 + s)||^2 - ||r0 + J0 s||^2 |, by more than the gain that remains:
+below that, the evaluations do not resolve the optimum (Objective.roughness).
 
 Time grids (``grid_span``): an evaluation within ``grid_span`` in theta (a relative change of the
 values: 0.05 is 5 %) of the point whose adaptive run made the forward model's current grids
@@ -64,6 +70,8 @@ POINTS = 6
 #: the loop's stopping gain: chi^2 within 0.01 of its minimum, every parameter within 0.1 (unscaled)
 #: standard errors of the linearised optimum (module doc) ...
 GAIN_TOL = 0.01
+#: ... or, where chi^2 is rough, within sqrt(0.1) standard errors (module doc) ...
+ROUGH_GAIN_TOL = 0.1
 #: ... and the span in theta (relative change of the values) within which its fits replay a grid
 GRID_SPAN = 0.05
 #: a replayed grid starts each step from the contact active set its adaptive run settled on
@@ -161,6 +169,10 @@ class Objective:
         self._points = OrderedDict()   # theta bytes -> (prediction, r, Jacobian, grids, grid origin, unphysical)
         self.reused = 0              # evaluations read back from the kept points
         self.gain = None             # the last Gauss-Newton gain computed (converged)
+        self.roughness = None        # the last step's miss of its linear prediction (converged)
+        self.stop_reason = None      # why converged() last said True
+        self._accepted = None        # (theta, r, J) of the last point converged() was asked about
+        self._trials = []            # (theta, r) of the points solved since then
         self.grid_span = grid_span   # module doc (None: every evaluation adapts its grids)
         self.grid_at = None          # theta of the adaptive run that made fm.grids
         self.replayed = 0            # evaluations that replayed a grid
@@ -214,6 +226,7 @@ class Objective:
                       "(non-finite residual, the optimiser shrinks its step)")
             return np.full(self.n, np.nan)
         self._take(theta, pred, adapt)
+        self._trials.append((theta.copy(), self.r.copy()))
         if self._log:                      # progress only (not kept in FitResult.log)
             self._log(f"evaluation {self.nfev}: {fmt_values(self.space.values(theta))}, "
                       f"rms/noise = {math.sqrt(np.mean(self.r ** 2)):.3f}")
@@ -329,8 +342,10 @@ class Objective:
 
     def converged(self, theta, lo, hi, gain_tol: float) -> bool:
         """True when the Gauss-Newton step at ``theta`` (an evaluated point with its exact
-        Jacobian) predicts a chi^2 drop below ``gain_tol`` (module doc); parameters at a bound
-        are held there.  Only with tangent-linear Jacobians (exact at every evaluation)."""
+        Jacobian) predicts a chi^2 drop below ``gain_tol``, or below ROUGH_GAIN_TOL where chi^2
+        is rougher than that gain (module doc); parameters at a bound are held there.  Called
+        at the optimiser's accepted points, in order.  Only with tangent-linear Jacobians
+        (exact at every evaluation)."""
         key = theta.tobytes()
         if not self.tangent or key not in self._points or self._points[key][2] is None:
             return False
@@ -341,7 +356,23 @@ class Objective:
         # in units of the covariance's scale max(1, reduced chi^2) (ngcart.loop.covariance): the
         # standard errors a misfit widens are the ones the stop is "0.1 stderr" of
         scale = max(1.0, float(r @ r) / max(1, r.size - int(np.sum(free))))
-        return self.gain < gain_tol * scale
+        last, self._accepted = self._accepted, (np.array(theta, float), r, J)
+        trials, self._trials = self._trials, []
+        if self.gain < gain_tol * scale:
+            self.stop_reason = (f"the Gauss-Newton step predicts a chi^2 drop of {self.gain:.2g} "
+                                f"< {gain_tol:g} x {scale:.3g} (the covariance's scale)")
+            return True
+        if last is None or self.gain >= max(gain_tol, ROUGH_GAIN_TOL) * scale:
+            return False
+        # the steps tried from the last accepted point (the one taken, those rejected): their
+        # chi^2 drops against the linear model's there
+        th0, r0, J0 = last
+        self.roughness = max((abs(float(np.sum((r0 + J0 @ (th - th0)) ** 2) - rt @ rt))
+                              for th, rt in trials + [(theta, r)] if np.all(np.isfinite(rt))), default=0.0)
+        self.stop_reason = (f"chi^2 is rough: the steps tried missed their linear prediction by up to "
+                            f"{self.roughness:.2g}, more than the Gauss-Newton step's {self.gain:.2g} "
+                            f"(< {ROUGH_GAIN_TOL:g} x {scale:.3g}, the covariance's scale)")
+        return self.roughness > self.gain
 
     def jacobian(self, theta, *_):
         """dr/dtheta at ``theta``: cached, proposed by the update strategy, or computed."""
@@ -381,4 +412,4 @@ class Objective:
         return J
 
 
-__all__ = ["GAIN_TOL", "GRID_SPAN", "Broyden", "Evaluation", "ExactJacobian", "Objective", "fmt_values", "gauss_newton_gain"]
+__all__ = ["GAIN_TOL", "GRID_SPAN", "ROUGH_GAIN_TOL", "Broyden", "Evaluation", "ExactJacobian", "Objective", "fmt_values", "gauss_newton_gain"]

@@ -44,14 +44,14 @@ def minimise(obj: Objective, theta0, opts: dict, gain_tol: float | None = None):
     if gain_tol:
         lo, hi = opts["bounds"]
         if obj.converged(theta0, lo, hi, gain_tol):
-            return _converged(obj, theta0, gain_tol)
+            return _converged(obj, theta0)
 
         def halt(intermediate_result):
             if obj.converged(intermediate_result.x, lo, hi, gain_tol):
                 raise StopIteration
         sol = _least_squares(obj.residuals, theta0, obj.jacobian, dict(opts, callback=halt))
         if sol.status == -2:
-            return _converged(obj, sol.x, gain_tol, sol.active_mask)
+            return _converged(obj, sol.x, sol.active_mask)
         return sol
     sol = _least_squares(obj.residuals, theta0, obj.jacobian, opts)
     if obj.update.approximate:
@@ -66,11 +66,10 @@ def minimise(obj: Objective, theta0, opts: dict, gain_tol: float | None = None):
     return sol
 
 
-def _converged(obj: Objective, theta, gain_tol: float, active=None):
-    """The optimiser's result at ``theta``, where the Gauss-Newton gain is below ``gain_tol``."""
+def _converged(obj: Objective, theta, active=None):
+    """The optimiser's result at ``theta``, where Objective.converged stopped it."""
     return SimpleNamespace(x=np.array(theta, float), success=True, status=4, active_mask=(
-        np.zeros(len(theta), int) if active is None else active),
-        message=f"the Gauss-Newton step predicts a chi^2 drop of {obj.gain:.2g} < {gain_tol:g}")
+        np.zeros(len(theta), int) if active is None else active), message=obj.stop_reason)
 
 
 def _least_squares(residuals, theta, jac, opts: dict):

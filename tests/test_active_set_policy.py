@@ -4,6 +4,7 @@ from types import SimpleNamespace
 
 import ngsolve as ngs
 import numpy as np
+import pytest
 
 from ngcart.fem.active_set import ActiveSetNewton
 from ngcart.fem.contact import SettledSet
@@ -141,3 +142,28 @@ def test_a_replayed_step_starts_from_its_settled_set_and_accepts_it_at_its_viola
     ActiveSetNewton(prob3, tol=1e-9, max_updates=6).solve(
         prob3.free, scales={"u": 1.0}, start_set=SettledSet(settled.values, settled.flags, 1, 0.0))
     assert prob3.stats["active_set_updates"] >= 1 and prob3.stats["replayed_sets"] == 0
+
+
+class Stubborn(Degenerate):
+    """A cycle whose best set still violates by 2e-3 (above 100 contact_tol = 1e-3)."""
+
+    violations = (5e-3, 4e-3, 2e-3)
+
+
+def test_a_cycle_is_accepted_at_its_least_violation_up_to_cycle_tol():
+    """The cycle's least-violating state is accepted up to ``cycle_tol`` (default 100
+    contact_tol): 2e-3 fails at the default and is accepted at cycle_tol 3e-3, the state
+    being that set's solution; the indenter passes max(100 contact_tol, rtol) per run."""
+    from ngcart.fem.active_set import CYCLE_TOL_FACTOR
+    from ngcart.fem.indentation import IndentationProblem
+    strict = Stubborn(cycle=True)
+    rep = ActiveSetNewton(strict, tol=1e-9, max_updates=6).solve(strict.free, scales={"u": 1.0})
+    assert not rep.converged and "least violation 2.00e-03" in rep.reason
+    loose = Stubborn(cycle=True)
+    rep = ActiveSetNewton(loose, tol=1e-9, max_updates=6).solve(loose.free, scales={"u": 1.0},
+                                                                cycle_tol=3e-3)
+    assert rep.converged and rep.settled.violation == 2e-3 and loose.k == 2
+    np.testing.assert_allclose(loose.gf.vec.FV().NumPy(), 3.0, rtol=1e-8)
+    dev = SimpleNamespace(contact_tol=1e-5)
+    for rtol, expected in ((3e-3, 3e-3), (1e-3, 1e-3), (1e-4, CYCLE_TOL_FACTOR * 1e-5)):
+        assert IndentationProblem.newton_options(dev, rtol) == {"cycle_tol": pytest.approx(expected)}

@@ -94,13 +94,18 @@ class SplitJacobian:
         self.version += 1
 
 
+#: a cycling active set is accepted at a least violation up to this many times contact_tol
+CYCLE_TOL_FACTOR = 100.0
+
+
 class ActiveSetNewton(Newton):
     """Semi-smooth Newton for the collocated contact conditions, as a primal-dual active-set
     loop: the active set chi is frozen at the start state, the (then smooth) system is solved,
     chi is re-evaluated from the solution, and so on until it is unchanged; a node at the
     switch is accepted when its violation is below ``problem.contact_tol`` (relative to the
     block scales).  A repeated active set (cycle) ends the loop with the least-violating state
-    if that is below 100 x contact_tol.
+    if that is below ``cycle_tol`` (default CYCLE_TOL_FACTOR x contact_tol; the stepper passes
+    the device's :meth:`newton_options`, which relaxes it to the run's time tolerance).
 
     The inner solves are chord (modified Newton) iterations with the tangent of
     :meth:`ngcart.fem.indentation.IndentationProblem.assemble_jacobian` (:class:`SplitJacobian`): one factorisation per solve, the volume parts
@@ -318,15 +323,17 @@ class ActiveSetNewton(Newton):
         return rep
 
     def solve(self, free, *, scales: dict, key=None, sensitivities: bool = False,
-              start_set=None) -> NewtonReport:
+              start_set=None, cycle_tol: float | None = None) -> NewtonReport:
         """Solve the step; ``start_set``: the :class:`ngcart.fem.contact.SettledSet` of this
         step in an earlier run on the same time grid, frozen first instead of the predictor's
         set, solved with it kept frozen, and accepted at the violation that run accepted it at
         (else the outer loop goes on from that solution; a replayed grid then follows
         its run's contact history: the perturbed runs of a difference quotient differ from the
         base only by the parameter, not by a switch point settled another way).  The report's
-        ``settled`` is the set this step settled on."""
+        ``settled`` is the set this step settled on.  ``cycle_tol``: the least violation a
+        cycling set is accepted at (class doc)."""
         prob = self.problem
+        cycle_tol = CYCLE_TOL_FACTOR * prob.contact_tol if cycle_tol is None else cycle_tol
         total = NewtonReport(converged=False)
         frozen = prob.freeze_active_set()
         seeded = start_set is not None and prob.seed_active_set(start_set)
@@ -363,7 +370,7 @@ class ActiveSetNewton(Newton):
             seen.add(sig)
             prob.stats["active_set_updates"] += 1
             prob.freeze_active_set()
-        if best is not None and best[0] <= 100 * prob.contact_tol:
+        if best is not None and best[0] <= cycle_tol:
             prob.gf.vec.FV().NumPy()[:] = best[1]
             # frozen again as that state was solved with (not as it would re-select): the
             # step's tangent (sensitivities, the next step's chord) must be that state's

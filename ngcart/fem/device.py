@@ -25,6 +25,8 @@ Hooks with defaults here, overridden where a device needs them:
   time_error_weights(t)  weights (observable, pore pressure) of the local-error estimate
   failure_hint()         a sentence on why a step failed for good (default: pore closure)
   make_newton(tol)       the nonlinear solver (default: :class:`ngcart.fem.newton.Newton`)
+  newton_options(rtol)   keywords of that solver's solve for a run at time tolerance rtol
+                         (default: none)
   configure_run(run)     per-run set-up before a run (its conditions, the pre-step)
   state_dict()/load_state(state)  what evolves during a run (checkpoints)
   invalidate_jacobian()  forget a lagged tangent (at checkpoints: resumed runs repeat the path)
@@ -96,6 +98,10 @@ class Device(SwellingDevice):
     def make_newton(self, tol: float):
         """A new nonlinear solver for this device (the stepper keeps it, :meth:`newton`)."""
         return Newton(self, tol=tol)
+
+    def newton_options(self, rtol: float) -> dict:
+        """Keywords of :meth:`newton`'s solve in a run at the time tolerance ``rtol``."""
+        return {}
 
     def newton(self, tol: float):
         """The device's solver for tolerance ``tol``, kept between runs so that its

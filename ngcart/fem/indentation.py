@@ -62,7 +62,7 @@ from ngsolve import (
 )
 
 from ngcart.experiment.slide import STATIONARY, SlidePath
-from ngcart.fem.active_set import ActiveSetNewton, SplitJacobian
+from ngcart.fem.active_set import CYCLE_TOL_FACTOR, ActiveSetNewton, SplitJacobian
 from ngcart.fem.contact import (  # noqa: F401 (the contact's names, importable from here too)
     CONTACT_TOL,
     CONTACTS,
@@ -236,6 +236,12 @@ class IndentationProblem(CylinderContact, Device):
         if self.contact == "lagrange":
             return ActiveSetNewton(self, tol=tol)
         return Newton(self, tol=tol, linear=False)     # the tangent changes with the contact
+
+    def newton_options(self, rtol: float) -> dict:
+        """A cycling contact active set is accepted at its least violation up to
+        max(CYCLE_TOL_FACTOR x contact_tol, rtol) (:meth:`ActiveSetNewton.solve`): the contact
+        conditions of a node that flips with its seal met to the step's own relative tolerance."""
+        return {"cycle_tol": max(CYCLE_TOL_FACTOR * self.contact_tol, rtol)}
 
     #: recorded states replay with their recorded contact sets; the tangent is factorised at
     #: every replayed step (it changes with the set and, through the gap, with the state)

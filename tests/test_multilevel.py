@@ -118,7 +118,7 @@ def test_the_screen_reads_the_coarse_minimum_as_its_end_point_less_the_gain_ther
     from ngcart.loop.multilevel import COARSE_GAIN_TOL, coarse_stop, fine_chi2_bound
     r = np.array([6.0, 8.0])                                   # chi^2 100
     coarse = SimpleNamespace(chi2=100.0, gain=19.0, weighted_residual=r)
-    at = SimpleNamespace(weighted_residual=r + np.array([0.3, 0.4]))   # ||d|| = 0.5
+    at = r + np.array([0.3, 0.4])                              # ||d|| = 0.5
     bound, d = fine_chi2_bound(coarse, at)
     assert d == pytest.approx(0.5) and bound == pytest.approx((math.sqrt(81.0) - 2 * 0.5) ** 2)
     assert fine_chi2_bound(SimpleNamespace(chi2=100.0, gain=None, weighted_residual=r), at)[0] == \

@@ -97,10 +97,23 @@ class Screened(Exception):
             f"(root sum of squares), so the fine chi^2 is at least {bound:.1f}, above {hopeless:.1f}")
 
 
-def fine_chi2_bound(coarse: FitResult, at: FitResult) -> tuple[float, float]:
-    """(lower bound of the fine fit's chi^2, ||d|| / sigma) from the coarse fit ``coarse`` and its
-    optimum evaluated on the fine level ``at`` (module doc, "Screening")."""
-    d = float(np.linalg.norm(at.weighted_residual - coarse.weighted_residual))
+def fine_residual(coarse: FitResult, bank) -> np.ndarray:
+    """The weighted residual (measured - predicted) / sigma of ``coarse``'s optimum predicted by
+    ``bank``'s forward model of its structure (an adaptive run, no sensitivities)."""
+    fm = bank.get(coarse.kinematics, coarse.effects, coarse.options)
+    pred = fm.predict(dict(coarse.values), adapt=True)
+    return np.concatenate([m - p for m, p in zip(coarse.measured, pred)]) / coarse.noise
+
+
+def _misled(r_at: np.ndarray, coarse: FitResult) -> bool:
+    """The coarse optimum misleads (MISLED): its rms/noise on the fine level ``r_at``."""
+    return math.sqrt(float(np.mean(r_at ** 2))) > MISLED * max(coarse.rms_over_noise, 1.0)
+
+
+def fine_chi2_bound(coarse: FitResult, r_at: np.ndarray) -> tuple[float, float]:
+    """(lower bound of the fine fit's chi^2, ||d|| / sigma) from the coarse fit ``coarse`` and the
+    weighted residual ``r_at`` of its optimum on the fine level (module doc, "Screening")."""
+    d = float(np.linalg.norm(r_at - coarse.weighted_residual))
     least = max(0.0, coarse.chi2 - (coarse.gain or 0.0))     # the coarse minimum, linearised
     return max(0.0, math.sqrt(least) - SCREEN_SAFETY * d) ** 2, d
 
@@ -114,16 +127,20 @@ def two_level_refit(fitted: FitResult, spec, *, coarse, alternatives=(), toleran
     is bound to exceed ``hopeless`` (module doc)."""
     t0 = time.perf_counter()
     c = fitted.refit_spec(spec, alternatives=alternatives, bank=coarse, own_grid=False, **coarse_stop(kw))
+    if hopeless is not None:
+        # the screen needs only the fine prediction at the coarse optimum: solved without
+        # sensitivities first (a screened refit never needs them)
+        r_at = fine_residual(c, fitted.bank)
+        if not _misled(r_at, c):
+            bound, d = fine_chi2_bound(c, r_at)
+            if bound > hopeless:
+                raise Screened(c, bound, hopeless, d)
     # the coarse optimum on the fine level (its evaluation seeds the fine fit): where its misfit
     # is far above the coarse fit's, the coarse level does not represent the fine one and the
     # refit's own start values are tried on the fine level too
     at = c.refit_spec(c.spec(), bank=fitted.bank, optimize=False,
                       **{k: v for k, v in kw.items() if k != "log"})
-    misled = at.rms_over_noise > MISLED * max(c.rms_over_noise, 1.0)
-    if hopeless is not None and not misled:
-        bound, d = fine_chi2_bound(c, at)
-        if bound > hopeless:
-            raise Screened(c, bound, hopeless, d)
+    misled = _misled(at.weighted_residual, c)
     starts = [dict(spec.parameters)] + [dict(spec.parameters, **a) for a in alternatives] if misled else []
     f = c.refit_spec(c.spec(), bank=fitted.bank, seed=at.evaluation(), alternatives=starts, **kw)
     ml = _agreement(f, c, tolerance, t0)
@@ -141,4 +158,5 @@ def _agreement(f: FitResult, c: FitResult, tolerance: float, t0: float) -> Multi
     return Multilevel(f, c, gaps, agree, tolerance, time.perf_counter() - t0)
 
 
-__all__ = ["Multilevel", "Screened", "fine_chi2_bound", "multilevel_fit", "two_level_refit"]
+__all__ = ["Multilevel", "Screened", "coarse_stop", "fine_chi2_bound", "fine_residual", "multilevel_fit",
+           "two_level_refit"]

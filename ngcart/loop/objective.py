@@ -369,10 +369,12 @@ class Objective:
         th0, r0, J0 = last
         self.roughness = max((abs(float(np.sum((r0 + J0 @ (th - th0)) ** 2) - rt @ rt))
                               for th, rt in trials + [(theta, r)] if np.all(np.isfinite(rt))), default=0.0)
+        if self.roughness <= self.gain:
+            return False
         self.stop_reason = (f"chi^2 is rough: the steps tried missed their linear prediction by up to "
                             f"{self.roughness:.2g}, more than the Gauss-Newton step's {self.gain:.2g} "
                             f"(< {ROUGH_GAIN_TOL:g} x {scale:.3g}, the covariance's scale)")
-        return self.roughness > self.gain
+        return True
 
     def jacobian(self, theta, *_):
         """dr/dtheta at ``theta``: cached, proposed by the update strategy, or computed."""

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ngcart.fem.active_set import ActiveSetNewton
-from ngcart.fem.contact import SettledSet
+from ngcart.fem.contact import SetCheck, SettledSet
 
 
 class CubeRoot:
@@ -32,7 +32,8 @@ class CubeRoot:
         self.free, self.ndof = fes.FreeDofs(), fes.ndof
         self.blocks = {"u": np.arange(fes.ndof)}
         self.solver, self.contact_tol = "umfpack", 1e-5
-        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0, "replayed_sets": 0}
+        self.stats = {"active_set_updates": 0, "degenerate_accepts": 0, "force_accepts": 0,
+                      "replayed_sets": 0}
         self.model = SimpleNamespace(values={}, linear=False)
         self.jacobian_version = 0
         self.cycle, self.k = cycle, 0
@@ -56,7 +57,7 @@ class CubeRoot:
         return True
 
     def active_set_check(self, scales):
-        return True, 0.0, self.frozen_active_set
+        return SetCheck(True, 0.0, self.frozen_active_set)
 
     def settled_active_set(self, violation):
         return SettledSet(np.array([float(self.k)]), np.packbits([True]), 1, violation)
@@ -69,13 +70,15 @@ class CubeRoot:
 
 class Degenerate(CubeRoot):
     """Every set is inconsistent, the next one in the cycle, with a violation per set: set 2
-    is the least violating (4e-4, accepted as the cycle's best below 100 contact_tol)."""
+    is the least violating (4e-4, accepted as the cycle's best below 100 contact_tol); each
+    set misplaces the contact force ``forces``."""
 
     violations = (3e-3, 2e-3, 4e-4)
+    forces = (1e-3, 1e-3, 1e-3)
 
     def active_set_check(self, scales):
         self.checked = (self.k + 1) % 3
-        return False, self.violations[self.k], np.array([self.checked])
+        return SetCheck(False, self.violations[self.k], np.array([self.checked]), self.forces[self.k])
 
     def freeze_active_set(self):
         """The set the last check found (the next in the cycle), frozen as the device does."""
@@ -154,7 +157,7 @@ def test_a_cycle_is_accepted_at_its_least_violation_up_to_cycle_tol():
     """The cycle's least-violating state is accepted up to ``cycle_tol`` (default 100
     contact_tol): 2e-3 fails at the default and is accepted at cycle_tol 3e-3, the state
     being that set's solution; the indenter passes max(100 contact_tol, rtol) per run."""
-    from ngcart.fem.active_set import CYCLE_TOL_FACTOR
+    from ngcart.fem.active_set import CYCLE_FORCE_FACTOR, CYCLE_TOL_FACTOR
     from ngcart.fem.indentation import IndentationProblem
     strict = Stubborn(cycle=True)
     rep = ActiveSetNewton(strict, tol=1e-9, max_updates=6).solve(strict.free, scales={"u": 1.0})
@@ -167,3 +170,28 @@ def test_a_cycle_is_accepted_at_its_least_violation_up_to_cycle_tol():
     dev = SimpleNamespace(contact_tol=1e-5)
     for rtol, expected in ((3e-3, 3e-3), (1e-3, 1e-3), (1e-4, CYCLE_TOL_FACTOR * 1e-5)):
         assert IndentationProblem.newton_options(dev, rtol) == {"cycle_tol": pytest.approx(expected)}
+        assert IndentationProblem.newton_options(dev, rtol, cuts_grid=True) == {
+            "cycle_tol": pytest.approx(expected), "cycle_force_tol": pytest.approx(CYCLE_FORCE_FACTOR * rtol)}
+
+
+class Lopsided(Stubborn):
+    """The same cycle, its set 1 misplacing the least contact force (not its least violating)."""
+
+    forces = (2e-3, 5e-4, 8e-4)
+
+
+def test_a_cycle_is_accepted_at_its_least_misplaced_force_up_to_cycle_force_tol():
+    """Where the least nodal violation (2e-3) is above cycle_tol, the state that misplaces the
+    least contact force is accepted up to ``cycle_force_tol``: set 1 (5e-4) at 6e-4, that set's
+    solution, counted; not at 4e-4, and not without the tolerance."""
+    for tol in (None, 4e-4):
+        prob = Lopsided(cycle=True)
+        rep = ActiveSetNewton(prob, tol=1e-9, max_updates=6).solve(prob.free, scales={"u": 1.0},
+                                                                   cycle_force_tol=tol)
+        assert not rep.converged and prob.stats["force_accepts"] == 0
+    prob = Lopsided(cycle=True)
+    rep = ActiveSetNewton(prob, tol=1e-9, max_updates=6).solve(prob.free, scales={"u": 1.0},
+                                                               cycle_force_tol=6e-4)
+    assert rep.converged and prob.k == 1 and rep.settled.violation == 4e-3
+    assert prob.stats["force_accepts"] == 1 and prob.stats["degenerate_accepts"] == 1
+    np.testing.assert_allclose(prob.gf.vec.FV().NumPy(), 2.0, rtol=1e-8)

@@ -152,6 +152,28 @@ def test_force_control_holds_the_load(strip_mesh):
     assert fls[hold][-1] < fls[hold][0]
 
 
+def test_contact_point_weights_integrate_the_top_surface(strip_mesh):
+    """The weights of the contact's collocation points (and of the seal's points) are the
+    Gauss-Lobatto (seepage) rule on every top segment: exact for x^3 (order 1: 3 Lobatto points
+    per segment) over the top, to round-off; weighing the solved contact traction lam (-n_y)
+    gives the load held under force control (the d-equation's integral, 1e-6)."""
+    prob = IndentationProblem(strip_mesh, Biphasic("small"), radius=R, thickness=1.5, order=1)
+    lo, hi = prob.surface_span
+    for xy, w in ((prob._lobatto_xy, prob._lobatto_w), (prob._seal_xy, prob._seal_w)):
+        assert np.allclose(xy[:, 1], 1.5)
+        assert abs(w.sum() - (hi - lo)) < 1e-12 * (hi - lo)
+        assert abs(w @ xy[:, 0] ** 3 - (hi ** 4 - lo ** 4) / 4) < 1e-10 * hi ** 4
+    hist = LoadHistory(np.array([0.0, 1.0, 2.0]), np.array([0.0, 0.5, 0.5]))
+    integrate(prob, hist, control="force", rtol=1e-2)
+    lam, _, active = prob.point_status()
+    import ngsolve as ngs
+    xy = prob._lobatto_xy
+    uv = np.asarray(prob.gf.components[0](prob.mesh(xy[:, 0], xy[:, 1], VOL_or_BND=ngs.BND))).reshape(-1, 2)
+    rx, ry = xy[:, 0] + uv[:, 0] - prob.xc.Get(), xy[:, 1] + uv[:, 1] - (1.5 + R - prob.delta)
+    pushed = prob._lobatto_w @ np.where(active, lam * -ry / np.hypot(rx, ry), 0.0)
+    assert abs(pushed / 0.5 - 1) < 1e-6
+
+
 def test_slide_program_and_reciprocation():
     p = parse_slide({"reciprocate": "4 mm", "speed": "4 mm/s", "cycles": 23, "start": "1 s"})
     assert p.times[-1] == pytest.approx(93.0)

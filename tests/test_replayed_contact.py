@@ -67,9 +67,13 @@ def test_a_tangent_linear_replay_cuts_a_grid_step_that_cycles_and_stays_on_the_g
     1.7e-3), and its sensitivities with the adaptive run's to 0.25 of each column's peak (measured
     0.021, 0.10, 0.034 for E, k0, K: in the range of plain replays that need no cut, at E 0.505
     and 0.515: 0.03, 0.09, 0.03 and 0.03, 0.20, 0.07 -- sensitivities on another grid, compared
-    by interpolation across the withdrawal's kinks).  Without cutbacks the same replay fails."""
+    by interpolation across the withdrawal's kinks).  Without cutbacks the same replay fails.
+    (The cycle's least misplaced contact force is not accepted here: CYCLE_FORCE_FACTOR 0; the
+    next test accepts it.)"""
+    from ngcart.fem import indentation
     from ngcart.io.errors import SolverError
     from ngcart.loop import forward
+    monkeypatch.setattr(indentation, "CYCLE_FORCE_FACTOR", 0.0)
     exp = indentation_experiment((2.0, 5.0), hold=10.0, unload=True)
     fm = ForwardModel(exp, Biphasic("small", ("fibrils",), E=0.5, k0=0.02, K=3.5),
                       MeshOptions(order=1, maxh=1.0), rtol=1e-3)
@@ -95,6 +99,32 @@ def test_a_tangent_linear_replay_cuts_a_grid_step_that_cycles_and_stays_on_the_g
         col = [np.interp(t, tr.time, r[:, j]) for t, tr, r in zip(times, fm.trajectories, rjac)]
         scale = max(np.max(np.abs(c)) for c in col)
         assert max(np.max(np.abs(a[:, j] - c)) for a, c in zip(jac, col)) < 0.25 * scale, n
+
+
+def test_a_grid_replay_accepts_a_cycle_by_its_misplaced_contact_force(monkeypatch):
+    """The replay of the test above, which cuts its steps where the cycle's least misplaced
+    contact force is not accepted (CYCLE_FORCE_FACTOR 0), keeps its grid uncut where it is
+    (below rtol x the load's force scale, ngcart.fem.contact.SetCheck.force), and agrees with
+    the adaptive run as closely as the cut replay (2e-3 of the peak force)."""
+    from ngcart.fem import indentation
+    exp = indentation_experiment((2.0, 5.0), hold=10.0, unload=True)
+    fm = ForwardModel(exp, Biphasic("small", ("fibrils",), E=0.5, k0=0.02, K=3.5),
+                      MeshOptions(order=1, maxh=1.0), rtol=1e-3)
+    names = ("E", "k0", "K")
+    fm.tangent_jacobian(dict(fm.model.values), names, adapt=True)
+    grids = [g.copy() for g in fm.grids]
+    trial = dict(E=0.51, k0=0.02, K=3.5)
+    with monkeypatch.context() as m:
+        m.setattr(indentation, "CYCLE_FORCE_FACTOR", 0.0)
+        fm.tangent_jacobian(trial, names, adapt=False, follow=True)
+        assert sum(tr.stats.get("cutbacks", 0) for tr in fm.trajectories) > 0
+    pred, jac = fm.tangent_jacobian(trial, names, adapt=False, follow=True)
+    assert sum(tr.stats.get("cutbacks", 0) for tr in fm.trajectories) == 0
+    assert all(np.array_equal(tr.time, g) for tr, g in zip(fm.trajectories, grids))
+    ref, _ = fm.tangent_jacobian(trial, names, adapt=True)
+    on = [np.interp(g, tr.time, r) for g, tr, r in zip(grids, fm.trajectories, ref)]
+    peak = max(np.max(np.abs(r)) for r in ref)
+    assert max(np.max(np.abs(a - b)) for a, b in zip(pred, on)) < 2e-3 * peak
 
 
 @pytest.mark.parametrize("own_grid", [True, pytest.param(False, marks=pytest.mark.slow)])

@@ -96,6 +96,9 @@ class SplitJacobian:
 
 #: a cycling active set is accepted at a least violation up to this many times contact_tol
 CYCLE_TOL_FACTOR = 100.0
+#: ... or at a least misplaced contact force up to this many times the run's rtol (a fraction
+#: of the load's force scale: ngcart.fem.contact.SetCheck.force)
+CYCLE_FORCE_FACTOR = 1.0
 
 
 class ActiveSetNewton(Newton):
@@ -104,8 +107,10 @@ class ActiveSetNewton(Newton):
     chi is re-evaluated from the solution, and so on until it is unchanged; a node at the
     switch is accepted when its violation is below ``problem.contact_tol`` (relative to the
     block scales).  A repeated active set (cycle) ends the loop with the least-violating state
-    if that is below ``cycle_tol`` (default CYCLE_TOL_FACTOR x contact_tol; the stepper passes
-    the device's :meth:`newton_options`, which relaxes it to the run's time tolerance).
+    if that is below ``cycle_tol`` (default CYCLE_TOL_FACTOR x contact_tol), else with the
+    state that misplaces the least contact force if that is below ``cycle_force_tol`` (a
+    fraction of the load's force scale); the stepper passes the device's
+    :meth:`newton_options`, which sets both from the run's time tolerance.
 
     The inner solves are chord (modified Newton) iterations with the tangent of
     :meth:`ngcart.fem.indentation.IndentationProblem.assemble_jacobian` (:class:`SplitJacobian`): one factorisation per solve, the volume parts
@@ -323,15 +328,18 @@ class ActiveSetNewton(Newton):
         return rep
 
     def solve(self, free, *, scales: dict, key=None, sensitivities: bool = False,
-              start_set=None, cycle_tol: float | None = None) -> NewtonReport:
+              start_set=None, cycle_tol: float | None = None,
+              cycle_force_tol: float | None = None) -> NewtonReport:
         """Solve the step; ``start_set``: the :class:`ngcart.fem.contact.SettledSet` of this
         step in an earlier run on the same time grid, frozen first instead of the predictor's
         set, solved with it kept frozen, and accepted at the violation that run accepted it at
         (else the outer loop goes on from that solution; a replayed grid then follows
         its run's contact history: the perturbed runs of a difference quotient differ from the
         base only by the parameter, not by a switch point settled another way).  The report's
-        ``settled`` is the set this step settled on.  ``cycle_tol``: the least violation a
-        cycling set is accepted at (class doc)."""
+        ``settled`` is the set this step settled on.  A cycling set is accepted at its least
+        nodal violation if that is below ``cycle_tol`` (class doc), else at its least misplaced
+        contact force (:attr:`ngcart.fem.contact.SetCheck.force`) if that is below
+        ``cycle_force_tol`` (None: not)."""
         prob = self.problem
         cycle_tol = CYCLE_TOL_FACTOR * prob.contact_tol if cycle_tol is None else cycle_tol
         total = NewtonReport(converged=False)
@@ -340,7 +348,7 @@ class ActiveSetNewton(Newton):
         if seeded:
             frozen = prob.frozen_active_set
         seen = {frozen.tobytes()}
-        best = None
+        best = least_force = None      # (measure, state, settled set) of the cycle's states
         for k in range(self.max_updates + 1):
             # a seeded set is solved as it is first (the semi-smooth phase would replace it
             # from the predictor's iterates before its own solution is known)
@@ -352,32 +360,45 @@ class ActiveSetNewton(Newton):
             if not rep.converged:
                 total.reason = f"inner Newton after {k} active-set updates: {rep.reason}"
                 return total
-            consistent, violation, active = prob.active_set_check(scales)
-            replayed = (seeded and k == 0 and not consistent
+            check = prob.active_set_check(scales)
+            violation = check.violation
+            replayed = (seeded and k == 0 and not check.consistent
                         and violation <= start_set.violation + prob.contact_tol)
-            if consistent or violation <= prob.contact_tol or replayed:
+            if check.consistent or violation <= prob.contact_tol or replayed:
                 total.converged = True
-                total.settled = prob.settled_active_set(0.0 if consistent else violation)
-                if not consistent:
+                total.settled = prob.settled_active_set(0.0 if check.consistent else violation)
+                if not check.consistent:
                     prob.stats["degenerate_accepts"] += 1
                 prob.stats["replayed_sets"] += int(seeded and k == 0)
                 return total
-            if best is None or violation < best[0]:
-                best = (violation, prob.gf.vec.FV().NumPy().copy(), prob.settled_active_set(violation))
-            sig = active.tobytes()
+            nearer = best is None or violation < best[0]
+            lighter = cycle_force_tol is not None and (least_force is None
+                                                       or check.force < least_force[0])
+            if nearer or lighter:
+                state = (prob.gf.vec.FV().NumPy().copy(), prob.settled_active_set(violation))
+                best = (violation, *state) if nearer else best
+                least_force = (check.force, *state) if lighter else least_force
+            sig = check.flags.tobytes()
             if sig in seen:
                 break
             seen.add(sig)
             prob.stats["active_set_updates"] += 1
             prob.freeze_active_set()
+        accept = None
         if best is not None and best[0] <= cycle_tol:
-            prob.gf.vec.FV().NumPy()[:] = best[1]
+            accept = best
+        elif cycle_force_tol is not None and least_force is not None \
+                and least_force[0] <= cycle_force_tol:
+            accept = least_force
+            prob.stats["force_accepts"] += 1
+        if accept is not None:
+            prob.gf.vec.FV().NumPy()[:] = accept[1]
             # frozen again as that state was solved with (not as it would re-select): the
             # step's tangent (sensitivities, the next step's chord) must be that state's
-            prob.seed_active_set(best[2])
+            prob.seed_active_set(accept[2])
             prob.stats["degenerate_accepts"] += 1
             total.converged = True
-            total.settled = best[2]
+            total.settled = accept[2]
             return total
         total.reason = (f"contact active set did not settle (cycle or {self.max_updates} updates; "
                         f"least violation {best[0] if best else float('nan'):.2e})")

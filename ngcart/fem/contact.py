@@ -68,9 +68,10 @@ PENALTY_FACTOR = {"lagrange": 1.0, "penalty": 100.0}
 #: accepted violation of the contact conditions at a node sitting at the switch (relative)
 CONTACT_TOL = 1e-5
 CONTACTS = ("lagrange", "penalty")
-#: the contact solver's counters per run: set updates, accepts at a switch, steps that took a
-#: replayed run's settled set
-CONTACT_STATS = {"active_set_updates": 0, "degenerate_accepts": 0, "replayed_sets": 0}
+#: the contact solver's counters per run: set updates, accepts at a switch, of them cycles
+#: accepted by their misplaced force, steps that took a replayed run's settled set
+CONTACT_STATS = {"active_set_updates": 0, "degenerate_accepts": 0, "force_accepts": 0,
+                 "replayed_sets": 0}
 #: implicit: sealed on the contact set of the step; predicted: on the predicted contact set;
 #: none: no switching (the top drains under the indenter too; for comparison only)
 SEALS = ("implicit", "predicted", "none")
@@ -120,6 +121,19 @@ class SettledSet:
     violation: float
 
 
+@dataclass(frozen=True)
+class SetCheck:
+    """A state against its frozen contact sets (:meth:`CylinderContact.active_set_check`):
+    ``consistent`` (the state selects the frozen sets), the largest nodal ``violation``
+    (relative to the block scales), the ``flags`` the state selects, and the contact ``force``
+    the violating points misplace as a fraction of the load's force scale (inf: not measured)."""
+
+    consistent: bool
+    violation: float
+    flags: np.ndarray
+    force: float = math.inf
+
+
 class CylinderContact:
     """The contact part of the indentation device (a mixin of
     :class:`ngcart.fem.indentation.IndentationProblem`; see the module docstring).
@@ -138,9 +152,10 @@ class CylinderContact:
         self.xc = Parameter(self.path(0.0))    # indenter centre x (mm)
         self.eps = Parameter(self._penalty_value())
         self._lam_floor = Parameter(1e-12 * self.model.values["E"])
-        self._lobatto_xy = self._surface_points(lobatto_points(self.order + 1)[0], unique=True)
-        self._seal_xy = self._surface_points(np.array([p[0] for p in seep_rule.points]),
-                                             unique=False)
+        self._lobatto_xy, self._lobatto_w = self._surface_points(*lobatto_points(self.order + 1),
+                                                                 unique=True)
+        self._seal_xy, self._seal_w = self._surface_points(
+            np.array([p[0] for p in seep_rule.points]), np.array(seep_rule.weights), unique=False)
         self.stats = dict(CONTACT_STATS)
 
     @property
@@ -236,20 +251,24 @@ class CylinderContact:
         g, _ = self.gap(u, d)
         return -g
 
-    def _surface_points(self, s, unique: bool):
-        """Reference coordinates of the points with segment coordinates ``s`` on every top
-        segment, sorted by x (shared end points once when ``unique``)."""
+    def _surface_points(self, s, w, unique: bool):
+        """(points, weights): reference coordinates of the points with segment coordinates
+        ``s`` on every top segment, sorted by x (shared end points once when ``unique``), and
+        their quadrature weights ``w`` times the segment's length (summed at a shared point)."""
         coords = self.mesh.ngmesh.Coordinates()
-        pts = []
+        pts, wts = [], []
         for seg in self.mesh.ngmesh.Elements1D():
             if self.mesh.ngmesh.GetBCName(seg.index - 1) != self.top:
                 continue
             a, b = (coords[p.nr - 1, :2] for p in seg.vertices)
             pts.extend(a + t * (b - a) for t in s)
-        pts = np.array(pts)
+            wts.extend(np.asarray(w) * float(np.hypot(*(b - a))))
+        pts, wts = np.array(pts), np.array(wts)
         if unique:
-            pts = np.unique(np.round(pts, 12), axis=0)
-        return pts[np.argsort(pts[:, 0], kind="stable")]
+            pts, inv = np.unique(np.round(pts, 12), axis=0, return_inverse=True)
+            wts = np.bincount(inv.ravel(), weights=wts, minlength=len(pts))
+        order = np.argsort(pts[:, 0], kind="stable")
+        return pts[order], wts[order]
 
     # -- forms ------------------------------------------------------------------------------
     def _contact_terms(self, trial, test, f_load, dsg):
@@ -337,19 +356,29 @@ class CylinderContact:
         self.stats["active_set_updates"] += int(changed)
         return changed
 
-    def active_set_check(self, scales):
-        """(consistent, violation, new flags) of the current solution against the frozen sets:
-        violation = max(tension on active points / l-scale, penetration on inactive points /
-        u-scale, |lam| / l-scale at seal points that changed)."""
+    def active_set_check(self, scales) -> "SetCheck":
+        """The current solution against the frozen sets: violation = max(tension on active
+        points / l-scale, penetration on inactive points / u-scale, |lam| / l-scale at seal
+        points that changed); force = the contact force those points misplace,
+            (sum_active w <-lam>_+  +  sum_inactive w c <-g>_+  +  sum_changed seal w |lam|)
+            / (l-scale x loaded_area),
+        w the points' weights, c the gap's pressure scale (module doc): a fraction of the
+        load's force scale, as the observable's error allowance of a step (rtol) is."""
         lam, g, active = self.point_status()
         lam_s, sealed = self.seal_status()
         n = active.size
         frozen, frozen_seal = self._frozen[:n], self._frozen[n:]
-        tension = np.max(-lam[frozen], initial=0.0) / scales["l"]
-        penetration = np.max(-g[~frozen], initial=0.0) / scales["u"]
-        flip = np.max(np.abs(lam_s[sealed != frozen_seal]), initial=0.0) / scales["l"]
+        tension = np.where(frozen, np.maximum(-lam, 0.0), 0.0)
+        penetration = np.where(frozen, 0.0, np.maximum(-g, 0.0))
+        flip = np.where(sealed != frozen_seal, np.abs(lam_s), 0.0)
+        violation = max(np.max(tension, initial=0.0) / scales["l"],
+                        np.max(penetration, initial=0.0) / scales["u"],
+                        np.max(flip, initial=0.0) / scales["l"])
+        misplaced = (self._lobatto_w @ (tension + self.eps.Get() * penetration)
+                     + (self._seal_w @ flip if flip.size else 0.0))
         new = np.concatenate([active, sealed])
-        return bool(np.array_equal(new, self._frozen)), max(tension, penetration, flip), new
+        return SetCheck(bool(np.array_equal(new, self._frozen)), float(violation), new,
+                        float(misplaced) / (scales["l"] * self.loaded_area))
 
     def _touching(self) -> bool:
         return bool(np.any(self.point_status()[2]))

@@ -25,7 +25,7 @@ Hooks with defaults here, overridden where a device needs them:
   time_error_weights(t)  weights (observable, pore pressure) of the local-error estimate
   failure_hint()         a sentence on why a step failed for good (default: pore closure)
   make_newton(tol)       the nonlinear solver (default: :class:`ngcart.fem.newton.Newton`)
-  newton_options(rtol)   keywords of that solver's solve for a run at time tolerance rtol
+  newton_options(rtol, cuts_grid)  keywords of that solver's solve in a run at time tolerance rtol
                          (default: none)
   configure_run(run)     per-run set-up before a run (its conditions, the pre-step)
   state_dict()/load_state(state)  what evolves during a run (checkpoints)
@@ -99,8 +99,9 @@ class Device(SwellingDevice):
         """A new nonlinear solver for this device (the stepper keeps it, :meth:`newton`)."""
         return Newton(self, tol=tol)
 
-    def newton_options(self, rtol: float) -> dict:
-        """Keywords of :meth:`newton`'s solve in a run at the time tolerance ``rtol``."""
+    def newton_options(self, rtol: float, *, cuts_grid: bool = False) -> dict:
+        """Keywords of :meth:`newton`'s solve in a run at the time tolerance ``rtol``;
+        ``cuts_grid``: a replay of a time grid, which cuts a step whose solve fails."""
         return {}
 
     def newton(self, tol: float):

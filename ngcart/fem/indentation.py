@@ -62,7 +62,12 @@ from ngsolve import (
 )
 
 from ngcart.experiment.slide import STATIONARY, SlidePath
-from ngcart.fem.active_set import CYCLE_TOL_FACTOR, ActiveSetNewton, SplitJacobian
+from ngcart.fem.active_set import (
+    CYCLE_FORCE_FACTOR,
+    CYCLE_TOL_FACTOR,
+    ActiveSetNewton,
+    SplitJacobian,
+)
 from ngcart.fem.contact import (  # noqa: F401 (the contact's names, importable from here too)
     CONTACT_TOL,
     CONTACTS,
@@ -237,11 +242,17 @@ class IndentationProblem(CylinderContact, Device):
             return ActiveSetNewton(self, tol=tol)
         return Newton(self, tol=tol, linear=False)     # the tangent changes with the contact
 
-    def newton_options(self, rtol: float) -> dict:
-        """A cycling contact active set is accepted at its least violation up to
-        max(CYCLE_TOL_FACTOR x contact_tol, rtol) (:meth:`ActiveSetNewton.solve`): the contact
-        conditions of a node that flips with its seal met to the step's own relative tolerance."""
-        return {"cycle_tol": max(CYCLE_TOL_FACTOR * self.contact_tol, rtol)}
+    def newton_options(self, rtol: float, *, cuts_grid: bool = False) -> dict:
+        """A cycling contact active set is accepted at its least nodal violation up to
+        max(CYCLE_TOL_FACTOR x contact_tol, rtol) (:meth:`ActiveSetNewton.solve`); in a grid
+        replay that would cut the step (``cuts_grid``), else at its least misplaced contact force
+        up to CYCLE_FORCE_FACTOR x rtol of the load's force scale: the step's own error
+        allowance.  (An adaptive run retries the step shorter instead, and a difference
+        quotient's perturbed run must settle as its base did.)"""
+        options = {"cycle_tol": max(CYCLE_TOL_FACTOR * self.contact_tol, rtol)}
+        if cuts_grid:
+            options["cycle_force_tol"] = CYCLE_FORCE_FACTOR * rtol
+        return options
 
     #: recorded states replay with their recorded contact sets; the tangent is factorised at
     #: every replayed step (it changes with the set and, through the gap, with the state)

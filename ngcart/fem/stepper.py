@@ -243,7 +243,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
     def state():
         return st.snapshot(problem, watch)
     # with sensitivities, the step's tangent must be one factorised in the step (Newton.solve)
-    newton_kw = dict(problem.newton_options(rtol), **({"sensitivities": True} if tangent is not None else {}))
+    newton_kw = dict(problem.newton_options(rtol, cuts_grid=grid is not None and grid_cutbacks > 0),
+                     **({"sensitivities": True} if tangent is not None else {}))
     wall0 = time.perf_counter()
     last_reject = None          # (t, h, est) of the last rejected attempt from the current t
     while st.t < t_end * (1 - 1e-12):

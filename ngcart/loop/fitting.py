@@ -7,7 +7,9 @@
 Objective: chi^2 = sum_runs sum_i ((prediction_i - measured_i) / sigma)^2 with sigma the noise of
 the observable (force under displacement control, displacement under force control), minimised
 by ``scipy.optimize.least_squares`` (trust-region reflective, bounds from the parameters'
-physical ranges) in the parameter space of :class:`ngcart.loop.sensitivity.Space` (log for E, k0).
+physical ranges) in the parameter space of :class:`ngcart.loop.sensitivity.Space` (log for E, k0);
+a tangent-linear fit with a Gauss-Newton stop (``gain_tol``, the loop's fits) by the structured
+secant trust region of :mod:`ngcart.loop.secant` instead (``FitResult.optimizer``).
 The residuals, their Jacobian (tangent-linear when the model supports it, else finite
 differences on frozen grids, updated by Broyden's formula between exact ones) and the cache
 are :class:`ngcart.loop.objective.Objective`.  A parameter set where the solver fails returns
@@ -36,7 +38,7 @@ from ngcart.io.errors import InputError, UnphysicalStateWarning
 from ngcart.io.tomlio import closest
 from ngcart.loop.covariance import GAMMA_GOOD, GAMMA_POOR, at_bounds, covariance, identifiability
 from ngcart.loop.objective import Broyden, Evaluation, ExactJacobian, Objective, fmt_values, gauss_newton_gain
-from ngcart.loop.optimiser import end_point, minimise, start_point
+from ngcart.loop.optimiser import TRF, end_point, minimise, start_point
 from ngcart.loop.sensitivity import ForwardBank, Space
 from ngcart.loop.stats import information_criteria
 from ngcart.physics.model import Biphasic, catalog
@@ -152,6 +154,7 @@ class FitResult:
     bank: ForwardBank | None = None
     options: dict = field(default_factory=dict)   # effect name -> its options (e.g. its form)
     gain: float | None = None    # the chi^2 drop a Gauss-Newton step at the optimum predicts
+    optimizer: str = TRF         # the minimiser that found it
 
     # -- derived -----------------------------------------------------------------------------
     @property
@@ -229,7 +232,7 @@ class FitResult:
             "runs": [{"name": name, "n_points": int(len(t)),
                       "rms_over_noise": float(np.sqrt(np.mean(((m - p) / self.noise) ** 2)))}
                      for name, t, m, p in zip(self.runs, self.times, self.measured, self.prediction)],
-            "optimizer": {"method": "scipy.optimize.least_squares (trf)", "success": self.success,
+            "optimizer": {"method": self.optimizer, "success": self.success,
                           "message": self.message, "nfev": self.nfev, "njev": self.njev,
                           "sensitivities": self.sensitivity,
                           "gauss_newton_gain": self.gain, "wall_time_s": self.wall_time},
@@ -386,8 +389,10 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         opts = {"bounds": (lo, hi), "ftol": ftol, "xtol": xtol, "max_nfev": max_nfev, "verbose": verbose}
         sol = minimise(obj, theta0, opts, gain_tol)
         theta, success, message, active = sol.x, bool(sol.success), str(sol.message), sol.active_mask
+        optimizer = getattr(sol, "method", TRF)
     else:
         theta, success, message = theta0, True, "evaluated at the given values (no optimisation)"
+        optimizer = "none"
         active = np.zeros(len(free), int)
     theta, r, success, message = end_point(obj, theta, success, message)
     if own_grid and obj.own_grid(theta):   # an indenter's end point on a replayed grid: its own run
@@ -420,7 +425,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         success=success, message=message, nfev=obj.nfev,
         njev=obj.njev, wall_time=time.perf_counter() - t0, log=messages,
         grids=[None if g is None else g.copy() for g in fm.grids], sensitivity=method, bank=bank,
-        options={k: dict(v) for k, v in effect_options.items() if k in effects and v}, gain=gain)
+        options={k: dict(v) for k, v in effect_options.items() if k in effects and v}, gain=gain,
+        optimizer=optimizer)
 
 
 def _free_names(free, spec_free, params) -> tuple:

@@ -1,17 +1,21 @@
-"""scipy's least squares on a fit's :class:`ngcart.loop.objective.Objective`: the start (the best
-of several), the minimisation (trust-region reflective; a Broyden Jacobian's optimum checked with
-the exact one; the Gauss-Newton stop of ``gain_tol``) and the end point (evaluated again, or the
-best point evaluated where the solver fails at it)."""
+"""The minimisation of a fit's :class:`ngcart.loop.objective.Objective`: the start (the best of
+several), the minimisation (scipy's trust-region reflective least squares, a Broyden Jacobian's
+optimum checked with the exact one; a tangent-linear fit with the Gauss-Newton stop of
+``gain_tol``: :mod:`ngcart.loop.secant`) and the end point (evaluated again, or the best point
+evaluated where the solver fails at it)."""
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from ngcart.io.errors import SolverError
 from ngcart.loop.objective import Objective, fmt_values
+from ngcart.loop.secant import minimise_structured
+
+#: the name of scipy's minimiser in the results
+TRF = "scipy.optimize.least_squares (trf)"
 
 
 def start_point(obj: Objective, values: dict, alternatives, lo, hi):
@@ -40,19 +44,14 @@ def minimise(obj: Objective, theta0, opts: dict, gain_tol: float | None = None):
     """scipy's least_squares on the objective from ``theta0``.  A Broyden Jacobian is approximate:
     the optimum is checked with the exact one, and the fit finishes with exact Jacobians if a
     Gauss-Newton step would still lower chi^2 noticeably (more than max(0.1, 10 ftol chi^2)).
-    ``gain_tol``: stop at a point whose Gauss-Newton gain is below it (Objective.converged)."""
-    if gain_tol:
+    ``gain_tol``: a tangent-linear fit (exact Jacobians at every evaluation) is minimised by
+    :func:`ngcart.loop.secant.minimise_structured` instead (Gauss-Newton with the secant
+    second-order term where the model misses the data), which stops where the Gauss-Newton gain
+    is below it (Objective.converged); the Objective only judges that gain with exact Jacobians."""
+    if gain_tol and obj.tangent:
         lo, hi = opts["bounds"]
-        if obj.converged(theta0, lo, hi, gain_tol):
-            return _converged(obj, theta0)
-
-        def halt(intermediate_result):
-            if obj.converged(intermediate_result.x, lo, hi, gain_tol):
-                raise StopIteration
-        sol = _least_squares(obj.residuals, theta0, obj.jacobian, dict(opts, callback=halt))
-        if sol.status == -2:
-            return _converged(obj, sol.x, sol.active_mask)
-        return sol
+        return minimise_structured(obj, theta0, lo, hi, gain_tol=gain_tol, ftol=opts["ftol"],
+                                   xtol=opts["xtol"], max_nfev=opts.get("max_nfev"))
     sol = _least_squares(obj.residuals, theta0, obj.jacobian, opts)
     if obj.update.approximate:
         r1 = obj.residuals(sol.x)
@@ -64,12 +63,6 @@ def minimise(obj: Objective, theta0, opts: dict, gain_tol: float | None = None):
                      "in chi2; continuing with exact Jacobians")
             sol = _least_squares(obj.residuals, sol.x, obj.exact_jacobian, opts)
     return sol
-
-
-def _converged(obj: Objective, theta, active=None):
-    """The optimiser's result at ``theta``, where Objective.converged stopped it."""
-    return SimpleNamespace(x=np.array(theta, float), success=True, status=4, active_mask=(
-        np.zeros(len(theta), int) if active is None else active), message=obj.stop_reason)
 
 
 def _least_squares(residuals, theta, jac, opts: dict):
@@ -94,4 +87,4 @@ def end_point(obj: Objective, theta, success: bool, message: str):
     return theta, r, success, message
 
 
-__all__ = ["end_point", "minimise", "start_point"]
+__all__ = ["TRF", "end_point", "minimise", "start_point"]

@@ -109,13 +109,14 @@ def test_the_screen_bounds_the_fine_chi2_from_below_and_stops_only_a_hopeless_re
 def test_the_screen_reads_the_coarse_minimum_as_its_end_point_less_the_gain_there():
     """A coarse fit that stopped early (COARSE_GAIN_TOL) may lie above its own minimum by the
     Gauss-Newton gain at its end point: the bound starts from chi^2 - gain, and the coarse
-    level's stop is the looser of the caller's and COARSE_GAIN_TOL."""
+    level's stop is the looser of the caller's and COARSE_GAIN_TOL (its rough stop acts up to
+    COARSE_ROUGH_GAIN_TOL)."""
     import math
     from types import SimpleNamespace
 
     import numpy as np
 
-    from ngcart.loop.multilevel import COARSE_GAIN_TOL, coarse_stop, fine_chi2_bound
+    from ngcart.loop.multilevel import COARSE_GAIN_TOL, COARSE_ROUGH_GAIN_TOL, coarse_stop, fine_chi2_bound
     r = np.array([6.0, 8.0])                                   # chi^2 100
     coarse = SimpleNamespace(chi2=100.0, gain=19.0, weighted_residual=r)
     at = r + np.array([0.3, 0.4])                              # ||d|| = 0.5
@@ -123,5 +124,6 @@ def test_the_screen_reads_the_coarse_minimum_as_its_end_point_less_the_gain_ther
     assert d == pytest.approx(0.5) and bound == pytest.approx((math.sqrt(81.0) - 2 * 0.5) ** 2)
     assert fine_chi2_bound(SimpleNamespace(chi2=100.0, gain=None, weighted_residual=r), at)[0] == \
         pytest.approx((10.0 - 1.0) ** 2)
-    assert coarse_stop({"gain_tol": 0.01, "log": None}) == {"gain_tol": COARSE_GAIN_TOL, "log": None}
+    assert coarse_stop({"gain_tol": 0.01, "log": None}) == {
+        "gain_tol": COARSE_GAIN_TOL, "rough_gain_tol": COARSE_ROUGH_GAIN_TOL, "log": None}
     assert coarse_stop({"gain_tol": 5.0})["gain_tol"] == 5.0 and "gain_tol" not in coarse_stop({})

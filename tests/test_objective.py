@@ -225,35 +225,35 @@ def test_on_a_rough_chi2_the_fit_stops_where_the_steps_miss_their_prediction():
     on these six patterns, measured); the rough stop (ROUGH_GAIN_TOL) ends where a step tried
     missed its linear prediction by more than the gain left: within sqrt(0.1) stderr of where
     the fit ends without it, never later, and the fit (ngcart.loop.secant, with the stop) takes
-    under half of trf's evaluations (measured 39; 45 without the stop)."""
+    under half of trf's evaluations (measured 39; 45 without the stop).  A fit's own bound
+    (``rough_gain_tol`` 1, a coarse level's kind) ends within sqrt(1) stderr, never later."""
     from scipy.optimize import least_squares
 
     from ngcart.loop import objective as mod
     from ngcart.loop.optimiser import minimise
     measured = Decay().predict({"a": 2.0, "b": 0.7})
     space = Space(("a", "b"), PARAMS, {"a": 1.0, "b": 1.0})
-    counts, fired, trf = {0.0: 0, mod.ROUGH_GAIN_TOL: 0}, 0, 0
+    tols = (0.0, mod.ROUGH_GAIN_TOL, 1.0)
+    counts, fired, trf = dict.fromkeys(tols, 0), 0, 0
     for salt in range(6):
         ends, used = {}, {}
-        for rough in counts:
-            obj = Objective(RoughDecay(salt), space, {}, measured, 0.1, tangent=True)
+        for rough in tols:
+            obj = Objective(RoughDecay(salt), space, {}, measured, 0.1, tangent=True,
+                            rough_gain_tol=rough if rough != mod.ROUGH_GAIN_TOL else None)
             lo, hi = obj.space.bounds()
             th0 = obj.space.theta({"a": 1.0, "b": 1.0})
             obj.residuals(th0)
-            old, mod.ROUGH_GAIN_TOL = mod.ROUGH_GAIN_TOL, rough
-            try:
-                sol = minimise(obj, th0, {"bounds": (lo, hi), "ftol": 1e-8, "xtol": 1e-8,
-                                          "max_nfev": 60, "verbose": 0}, 0.01)
-            finally:
-                mod.ROUGH_GAIN_TOL = old
+            sol = minimise(obj, th0, {"bounds": (lo, hi), "ftol": 1e-8, "xtol": 1e-8,
+                                      "max_nfev": 60, "verbose": 0}, 0.01)
             J = obj.jacobian(sol.x)
             ends[rough] = (sol.x, np.sqrt(np.diag(np.linalg.inv(J.T @ J))))
             used[rough] = obj.nfev
             counts[rough] += obj.nfev
-            fired += rough > 0 and "rough" in (sol.message or "")
-        (x0, se), (x1, _) = ends[0.0], ends[mod.ROUGH_GAIN_TOL]
-        assert np.all(np.abs(x1 - x0) <= np.sqrt(mod.ROUGH_GAIN_TOL) * se)
-        assert used[mod.ROUGH_GAIN_TOL] <= used[0.0]
+            fired += rough == mod.ROUGH_GAIN_TOL and "rough" in (sol.message or "")
+        x0, se = ends[0.0]
+        for rough in tols[1:]:
+            assert np.all(np.abs(ends[rough][0] - x0) <= np.sqrt(rough) * se)
+            assert used[rough] <= used[0.0]
         ref = Objective(RoughDecay(salt), space, {}, measured, 0.1, tangent=True)
         lo, hi = ref.space.bounds()
         least_squares(ref.residuals, ref.space.theta({"a": 1.0, "b": 1.0}), jac=ref.jacobian,
@@ -261,6 +261,7 @@ def test_on_a_rough_chi2_the_fit_stops_where_the_steps_miss_their_prediction():
         trf += ref.nfev
     assert fired >= 2
     assert counts[mod.ROUGH_GAIN_TOL] < 0.5 * trf
+    print("evaluations by rough bound", counts, "trf", trf)
 
 
 class Gridded(Decay):

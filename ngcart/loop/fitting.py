@@ -319,7 +319,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         ftol: float = 1e-4, xtol: float = 1e-5, alternatives=(), sensitivity: str = "auto",
         update: str = "broyden", optimize: bool = True, verbose: int = 0, log=None,
         gain_tol: float | None = None, grid_span: float | None = None,
-        seed: Evaluation | None = None, own_grid: bool = True) -> FitResult:
+        seed: Evaluation | None = None, own_grid: bool = True,
+        rough_gain_tol: float | None = None) -> FitResult:
     """Fit ``model`` (ModelSpec or Biphasic: its values are the start) to every run of ``experiment``.
 
     The order is ``fit(experiment, model)``; ``fit(model, experiment)`` is still accepted but
@@ -341,7 +342,8 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     gain_tol: with tangent-linear sensitivities, stop where the Gauss-Newton step predicts a
     chi^2 drop below gain_tol (within sqrt(gain_tol) stderr of the optimum); grid_span: replay
     the time grids of a point within it (:mod:`ngcart.loop.objective`); None: scipy's
-    tolerances only, and every evaluation adapts its grids.
+    tolerances only, and every evaluation adapts its grids.  rough_gain_tol: the gain below
+    which a rough chi^2 also stops the fit (default ``objective.ROUGH_GAIN_TOL``).
     seed: an evaluation already done (:meth:`FitResult.evaluation`), read back if the fit
     evaluates its values (a warm start at another fit's optimum).
     own_grid: an end point solved on a replayed grid that carries contact active sets (the
@@ -379,7 +381,7 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
     obj = Objective(fm, space, {k: v for k, v in values.items() if k not in free}, measured, sigma,
                     tangent=use_tangent, note=note, log=log,
                     update=Broyden() if not use_tangent and update == "broyden" else ExactJacobian(),
-                    grid_span=grid_span)
+                    grid_span=grid_span, rough_gain_tol=rough_gain_tol)
     lo, hi = space.bounds()
     if seed is not None:          # at the start values to round-off: keyed by the start itself
         th_start, th_seed = np.clip(space.theta(values), lo, hi), np.clip(space.theta(dict(values, **seed.values)), lo, hi)

@@ -13,6 +13,11 @@ the warm start bought nothing but the fine answer is still the fine fit's own.  
 stops at a Gauss-Newton gain of COARSE_GAIN_TOL (within about 1 standard error of its optimum,
 where the caller's fits stop at ``gain_tol``: ngcart.loop.objective): its optimum is only the
 fine fit's start, and the two levels' optima differ by more than that wherever the check fails.
+For the same reason its rough stop (ngcart.loop.objective) acts up to a gain of
+COARSE_ROUGH_GAIN_TOL (about 3 standard errors): a coarse level with a loose rtol is rough by
+more than the fine one (the fibril indentation case's coarse refit alternated rms/noise
+3.252-3.262 for six evaluations, at a gain above 1; its optimum then lay 31 stderr from the
+fine one).
 :func:`two_level_refit` does the same for a refit of a fitted model (the loop's moves and
 restarts: ``improve(coarse=...)``), the start values and alternatives tried on the coarse level.
 
@@ -58,12 +63,17 @@ class Multilevel:
 
 #: the coarse fit's stopping gain (module doc; in the covariance's scale, as gain_tol)
 COARSE_GAIN_TOL = 1.0
+#: ... and the gain below which a rough chi^2 stops it (module doc)
+COARSE_ROUGH_GAIN_TOL = 10.0
 
 
 def coarse_stop(kw: dict) -> dict:
     """The fit keywords ``kw`` for the coarse level: a Gauss-Newton stop of at least
-    COARSE_GAIN_TOL where ``kw`` asks for one."""
-    return dict(kw, gain_tol=max(kw["gain_tol"], COARSE_GAIN_TOL)) if kw.get("gain_tol") else dict(kw)
+    COARSE_GAIN_TOL, and a rough stop up to COARSE_ROUGH_GAIN_TOL, where ``kw`` asks for a stop."""
+    if not kw.get("gain_tol"):
+        return dict(kw)
+    return dict(kw, gain_tol=max(kw["gain_tol"], COARSE_GAIN_TOL),
+                rough_gain_tol=max(kw.get("rough_gain_tol") or 0.0, COARSE_ROUGH_GAIN_TOL))
 
 
 def multilevel_fit(experiment, model, free=None, *, coarse, bank, tolerance: float = 1.0,

@@ -31,7 +31,9 @@ scale, whatever the model predicts), the gain may never fall below gain_tol; so 
 gain is below ROUGH_GAIN_TOL (within sqrt(0.1) = 0.32 stderr) also stops the fit when a step
 tried from the last accepted point (the one taken or one rejected) missed its linear
 prediction, | ||r(theta0 + s)||^2 - ||r0 + J0 s||^2 |, by more than the gain that remains:
-below that, the evaluations do not resolve the optimum (Objective.roughness).
+below that, the evaluations do not resolve the optimum (Objective.roughness).  A fit may
+set that bound itself (``rough_gain_tol``: the coarse level of a two-level fit, whose optimum
+is only a start, ngcart.loop.multilevel).
 
 Time grids (``grid_span``): an evaluation within ``grid_span`` in theta (a relative change of the
 values: 0.05 is 5 %) of the point whose adaptive run made the forward model's current grids
@@ -151,7 +153,7 @@ class Objective:
 
     def __init__(self, fm, space, fixed: dict, measured, sigma: float, *, tangent: bool,
                  update: ExactJacobian | None = None, note=None, log=None, grid_span: float | None = None,
-                 follow: bool | None = None):
+                 follow: bool | None = None, rough_gain_tol: float | None = None):
         self.fm, self.space, self.fixed = fm, space, dict(fixed)
         self.sigma, self.tangent = sigma, tangent
         self.update = update if update is not None else ExactJacobian()
@@ -178,6 +180,7 @@ class Objective:
         self.replayed = 0            # evaluations that replayed a grid
         self.replay_failures = 0     # replays the solver failed on (then adapted)
         self.follow = FOLLOW if follow is None else follow   # replays follow the settled active sets
+        self.rough_gain_tol = rough_gain_tol   # the rough stop's gain (None: ROUGH_GAIN_TOL)
 
     # -- what a fit reads -----------------------------------------------------------------------
     def values(self, theta) -> dict:
@@ -362,7 +365,8 @@ class Objective:
             self.stop_reason = (f"the Gauss-Newton step predicts a chi^2 drop of {self.gain:.2g} "
                                 f"< {gain_tol:g} x {scale:.3g} (the covariance's scale)")
             return True
-        if last is None or self.gain >= max(gain_tol, ROUGH_GAIN_TOL) * scale:
+        rough_tol = ROUGH_GAIN_TOL if self.rough_gain_tol is None else self.rough_gain_tol
+        if last is None or self.gain >= max(gain_tol, rough_tol) * scale:
             return False
         # the steps tried from the last accepted point (the one taken, those rejected): their
         # chi^2 drops against the linear model's there
@@ -373,7 +377,7 @@ class Objective:
             return False
         self.stop_reason = (f"chi^2 is rough: the steps tried missed their linear prediction by up to "
                             f"{self.roughness:.2g}, more than the Gauss-Newton step's {self.gain:.2g} "
-                            f"(< {ROUGH_GAIN_TOL:g} x {scale:.3g}, the covariance's scale)")
+                            f"(< {rough_tol:g} x {scale:.3g}, the covariance's scale)")
         return True
 
     def jacobian(self, theta, *_):

@@ -59,6 +59,18 @@ def test_a_difference_quotient_that_follows_the_settled_sets_is_the_derivative()
         assert np.max(np.abs(fd - T[:, j])) < 1e-3 * np.max(np.abs(T[:, j])), name
 
 
+def _cycling_replay():
+    """(forward model, names, its adapted grids, the trial values) of the two tests below: a
+    fibril fit's grid (2 and 5 s indentation with withdrawal, h 1 mm, rtol 1e-3) and a trial
+    point 2 % from it in E whose replay cycles at the withdrawal's end."""
+    exp = indentation_experiment((2.0, 5.0), hold=10.0, unload=True)
+    fm = ForwardModel(exp, Biphasic("small", ("fibrils",), E=0.5, k0=0.02, K=3.5),
+                      MeshOptions(order=1, maxh=1.0), rtol=1e-3)
+    names = ("E", "k0", "K")
+    fm.tangent_jacobian(dict(fm.model.values), names, adapt=True)
+    return fm, names, [g.copy() for g in fm.grids], dict(E=0.51, k0=0.02, K=3.5)
+
+
 def test_a_tangent_linear_replay_cuts_a_grid_step_that_cycles_and_stays_on_the_grid(monkeypatch):
     """A fit's trial point 2 % from the grid's (E 0.5 -> 0.51; 3 of 7 points 1-5 % away in E failed so,
     measured 2026-12-25): the replay's step at the withdrawal's end cycles in the active set. With
@@ -74,13 +86,7 @@ def test_a_tangent_linear_replay_cuts_a_grid_step_that_cycles_and_stays_on_the_g
     from ngcart.io.errors import SolverError
     from ngcart.loop import forward
     monkeypatch.setattr(indentation, "CYCLE_FORCE_FACTOR", 0.0)
-    exp = indentation_experiment((2.0, 5.0), hold=10.0, unload=True)
-    fm = ForwardModel(exp, Biphasic("small", ("fibrils",), E=0.5, k0=0.02, K=3.5),
-                      MeshOptions(order=1, maxh=1.0), rtol=1e-3)
-    names = ("E", "k0", "K")
-    fm.tangent_jacobian(dict(fm.model.values), names, adapt=True)
-    grids = [g.copy() for g in fm.grids]
-    trial = dict(E=0.51, k0=0.02, K=3.5)
+    fm, names, grids, trial = _cycling_replay()
     monkeypatch.setattr(forward, "GRID_CUTBACKS", 0)
     with pytest.raises(SolverError, match="active set did not settle"):
         fm.tangent_jacobian(trial, names, adapt=False, follow=True)
@@ -107,13 +113,7 @@ def test_a_grid_replay_accepts_a_cycle_by_its_misplaced_contact_force(monkeypatc
     (below rtol x the load's force scale, ngcart.fem.contact.SetCheck.force), and agrees with
     the adaptive run as closely as the cut replay (2e-3 of the peak force)."""
     from ngcart.fem import indentation
-    exp = indentation_experiment((2.0, 5.0), hold=10.0, unload=True)
-    fm = ForwardModel(exp, Biphasic("small", ("fibrils",), E=0.5, k0=0.02, K=3.5),
-                      MeshOptions(order=1, maxh=1.0), rtol=1e-3)
-    names = ("E", "k0", "K")
-    fm.tangent_jacobian(dict(fm.model.values), names, adapt=True)
-    grids = [g.copy() for g in fm.grids]
-    trial = dict(E=0.51, k0=0.02, K=3.5)
+    fm, names, grids, trial = _cycling_replay()
     with monkeypatch.context() as m:
         m.setattr(indentation, "CYCLE_FORCE_FACTOR", 0.0)
         fm.tangent_jacobian(trial, names, adapt=False, follow=True)

@@ -297,7 +297,7 @@ class ActiveSetNewton(Newton):
                 rep.converged = True
                 rep.reason = "linear convergence predicted below tolerance"
                 return rep
-            # floor: corrections no longer shrink within Convergence.STAGNATION x tol with an
+            # floor: corrections no longer shrink within the floor of Convergence.stagnated, with an
             # exact tangent (round-off, or tension-only fibrils with e ~ 0 at a Gauss point
             # flipping between iterates)
             if self._exact and conv.stagnated(new, corr):

@@ -83,10 +83,13 @@ class Convergence:
     accepts: a full (undamped) update below ``tol`` is converged; a chord update (tangent lagged
     from an earlier iterate) must be below a tenth of it, since its correction understates the
     error by 1/(1 - rho).  stagnated: the round-off floor -- the correction is below
-    ``STAGNATION`` tol and no longer contracts (c_k > STALL c_{k-1}, with exact tangents)."""
+    ``STAGNATION`` x min(tol, FLOOR_TOL) and no longer contracts (c_k > STALL c_{k-1}, with
+    exact tangents): a loose tol does not loosen the floor (at tol 1e-5 it was 1e-2 of the scale)."""
 
     #: corrections that stop shrinking below this many x tol are at the round-off floor
     STAGNATION = 1e3
+    #: ... of a tol no looser than this
+    FLOOR_TOL = 1e-9
     #: ... when they shrink by less than this factor per iteration
     STALL = 0.3
 
@@ -97,7 +100,7 @@ class Convergence:
         return corr * alpha < (0.1 if chord else 1.0) * self.tol and alpha == 1.0
 
     def stagnated(self, corr: float, prev: float) -> bool:
-        return corr < self.STAGNATION * self.tol and corr > self.STALL * prev
+        return corr < self.STAGNATION * min(self.tol, self.FLOOR_TOL) and corr > self.STALL * prev
 
 
 class Newton:

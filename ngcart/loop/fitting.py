@@ -391,7 +391,7 @@ def fit(experiment, model, free=None, *, noise: float | None = None, noise_sourc
         opts = {"bounds": (lo, hi), "ftol": ftol, "xtol": xtol, "max_nfev": max_nfev, "verbose": verbose}
         sol = minimise(obj, theta0, opts, gain_tol)
         theta, success, message, active = sol.x, bool(sol.success), str(sol.message), sol.active_mask
-        optimizer = getattr(sol, "method", TRF)
+        optimizer = sol.method
     else:
         theta, success, message = theta0, True, "evaluated at the given values (no optimisation)"
         optimizer = "none"

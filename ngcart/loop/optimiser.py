@@ -41,7 +41,8 @@ def start_point(obj: Objective, values: dict, alternatives, lo, hi):
 
 
 def minimise(obj: Objective, theta0, opts: dict, gain_tol: float | None = None):
-    """scipy's least_squares on the objective from ``theta0``.  A Broyden Jacobian is approximate:
+    """scipy's least_squares on the objective from ``theta0`` (the result's ``method`` names the
+    minimiser used, TRF or the secant method's).  A Broyden Jacobian is approximate:
     the optimum is checked with the exact one, and the fit finishes with exact Jacobians if a
     Gauss-Newton step would still lower chi^2 noticeably (more than max(0.1, 10 ftol chi^2)).
     ``gain_tol``: a tangent-linear fit (exact Jacobians at every evaluation) is minimised by
@@ -66,9 +67,12 @@ def minimise(obj: Objective, theta0, opts: dict, gain_tol: float | None = None):
 
 
 def _least_squares(residuals, theta, jac, opts: dict):
-    """scipy's trust-region reflective least squares (non-finite residuals shrink its step)."""
+    """scipy's trust-region reflective least squares (non-finite residuals shrink its step);
+    its result's ``method`` is TRF."""
     with np.errstate(all="ignore"):
-        return least_squares(residuals, theta, jac=jac, method="trf", x_scale=1.0, gtol=1e-10, **opts)
+        sol = least_squares(residuals, theta, jac=jac, method="trf", x_scale=1.0, gtol=1e-10, **opts)
+    sol.method = TRF
+    return sol
 
 
 def end_point(obj: Objective, theta, success: bool, message: str):

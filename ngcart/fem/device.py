@@ -20,6 +20,8 @@ and provides the properties ``force``, ``fluid_force``, ``loaded_area``, the met
 ``swelling_position()`` (:mod:`ngcart.fem.swelling`).
 
 Hooks with defaults here, overridden where a device needs them:
+  initial_guess(t, x, tn, xpred)  Newton's start for the step from the accepted state x at t
+                         to tn (default: xpred, the stepper's extrapolation in time)
   prepare(t)             before every step attempt at time t (a moving indenter moves)
   max_step(t)            the device's own step limit from t (default: none)
   time_error_weights(t)  weights (observable, pore pressure) of the local-error estimate
@@ -120,6 +122,12 @@ class Device(SwellingDevice):
         return self._watch
 
     # -- stepping hooks ---------------------------------------------------------------------
+    def initial_guess(self, t: float, x, tn: float, xpred):
+        """Newton's start for the step from the accepted state ``x`` at ``t`` to ``tn``;
+        ``xpred``: the stepper's extrapolation of the accepted states to tn (also its error
+        estimate's predictor, which this does not change).  Default: ``xpred``."""
+        return xpred
+
     def prepare(self, t: float):
         """Called before every step attempt at time t (moving devices update themselves here)."""
 

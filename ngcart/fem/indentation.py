@@ -68,6 +68,7 @@ from ngcart.fem.active_set import (
     ActiveSetNewton,
     SplitJacobian,
 )
+from ngcart.fem.carry import Carrier
 from ngcart.fem.contact import (  # noqa: F401 (the contact's names, importable from here too)
     CONTACT_TOL,
     CONTACTS,
@@ -86,10 +87,16 @@ from ngcart.physics.kinematics import displacement_gradient
 
 #: default seepage coefficient of a free-draining surface (mm^3/(N s)), paper Table 1
 SEEPAGE = 1.0
-#: while sliding, a step moves the indenter by at most this many surface elements (max_step):
-#: at 1.0 full steps fail Newton at the leading edge under strain-dependent permeability (a full
-#: Newton step changes k by orders of magnitude there), at 0.25 the steps are needlessly small
-SLIDE_CFL = 0.5
+#: while sliding, a step moves the indenter by at most this many surface elements (max_step).
+#: From the carried predictor (PREDICTORS) a step of one element converges as well as half a
+#: one; from the extrapolated predictor it fails Newton at the leading edge under
+#: strain-dependent permeability (that start leaves the contact zone half behind), and 0.5 is
+#: its limit (docs/speed.md)
+SLIDE_CFL = 1.0
+#: Newton's start of a sliding step: the last state carried along with the indenter
+#: (ngcart.fem.carry; fields of order <= 2, else extrapolated), or the stepper's extrapolation
+#: in time of the fixed-frame states
+PREDICTORS = ("carried", "extrapolated")
 #: seepage: Robin condition Q.n = c_s p (Gauss points); drained: p = 0 at the free points
 DRAINAGES = ("seepage", "drained")
 #: drained: c_s = DRAINED_FACTOR k0 / h_c, i.e. p at a free point ~ 1e-6 of the pore pressures
@@ -105,7 +112,8 @@ class IndentationProblem(CylinderContact, Device):
     h_contact: surface element size under the indenter (default: smallest top segment);
     conditions / pre_swell: the experiment conditions (bath) and the free-swelling pre-step
     (ngcart.fem.swelling: the strip swells with the indenter lifted, then every run starts
-    with the indenter touching the swollen surface at x_c(0)).
+    with the indenter touching the swollen surface at x_c(0)); predictor: Newton's start of a
+    sliding step (PREDICTORS, :meth:`initial_guess`).
     """
 
     def __init__(self, mesh, model, *, radius: float, thickness: float, order: int = 2,
@@ -115,13 +123,16 @@ class IndentationProblem(CylinderContact, Device):
                  solver: str | None = None, jit: bool = False, contact_bonus_order: int = 4,
                  slide_cfl: float = SLIDE_CFL, contact_tol: float = CONTACT_TOL,
                  drainage: str = "seepage", conditions: dict | None = None, pre_swell: bool = False,
-                 top: str = "top", sides: str = "left|right", bottom: str = "bottom"):
+                 top: str = "top", sides: str = "left|right", bottom: str = "bottom",
+                 predictor: str = "carried"):
         if seal not in SEALS:
             raise ValueError(f"seal must be one of {SEALS}")
         if contact not in CONTACTS:
             raise ValueError(f"contact must be one of {CONTACTS}")
         if drainage not in DRAINAGES:
             raise ValueError(f"drainage must be one of {DRAINAGES}")
+        if predictor not in PREDICTORS:
+            raise ValueError(f"predictor must be one of {PREDICTORS}")
         super().__init__(mesh, model, order=order, axisymmetric=False, thickness=thickness,
                          force_factor=force_factor, solver=solver, conditions=conditions,
                          pre_swell=pre_swell)
@@ -135,6 +146,7 @@ class IndentationProblem(CylinderContact, Device):
         self.bonus = contact_bonus_order
         self.h_contact = float(h_contact) if h_contact else smallest_segment(mesh, top)
         self.path = path or STATIONARY
+        self.predictor, self._carrier = predictor, None
         V = VectorH1(mesh, order=order + 1, dirichlet=bottom)
         Q = H1(mesh, order=order)
         # the depth on the top only: a global dof on every element would make its row dense
@@ -272,6 +284,22 @@ class IndentationProblem(CylinderContact, Device):
             self._touch()
         if self.seal == "predicted":
             self.state_seal.vec.data = self.gf.vec
+
+    def initial_guess(self, t: float, x, tn: float, xpred):
+        """While sliding (predictor "carried"): the accepted state x at t carried by the
+        indenter's move x_c(tn) - x_c(t) (:class:`ngcart.fem.carry.Carrier`), the depth as
+        extrapolated; else the stepper's extrapolation ``xpred``."""
+        s = float(self.path(tn)) - float(self.path(t))
+        if self.predictor != "carried" or s == 0.0:
+            return xpred
+        if self._carrier is None:
+            fields = (0, 1, 2) if self.contact == "lagrange" else (0, 1)
+            self._carrier = Carrier(self.gf, fields, boundary=(2,) if self.contact == "lagrange" else ())
+        if not self._carrier.supported:
+            return xpred
+        out = self._carrier.carry(x, s)
+        out[self.blocks["d"]] = xpred[self.blocks["d"]]
+        return out
 
     # -- time step control ------------------------------------------------------------------
     def slide_step(self, speed: float) -> float:

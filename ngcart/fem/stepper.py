@@ -270,7 +270,8 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             npred = min(len(st.seg_ts), q + 1)
             xpred = _extrapolate(st.seg_ts[-npred:], st.seg_xs[-npred:], tn) if npred > 1 \
                 else st.seg_xs[-1]
-            x[:] = xpred
+            # Newton's start: the device's (a sliding indenter carries the last state along)
+            x[:] = problem.initial_guess(t, st.seg_xs[-1], tn, xpred)
             load = float(history(tn))
             problem.prepare(tn)
             if force_control:

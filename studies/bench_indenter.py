@@ -1,9 +1,10 @@
 """Benchmark of the rigid-cylinder indentation device (ngcart.fem.indentation).
 
 (i)  stationary: 2 s ramp to 10 % of the thickness (0.15 mm on a 1.5 mm x 10 mm strip, R = 5 mm),
-     hold to 182 s, displacement control.  Target: < 30 s wall.
+     hold to 182 s, displacement control.  Target: < 15 s wall (issue 17; 30 s until 2026-12-25).
 (ii) sliding: 0.5 N/mm force control (1 s ramp, then held) on a 25 mm strip, the indenter
-     reciprocating +-4 mm at 4 mm/s for 23 cycles (92 s).  Target: < 10 min wall.
+     reciprocating +-4 mm at 4 mm/s for 23 cycles (92 s).  Target: < 180 s wall on both cores
+     (--threads 2; issue 17; 10 min until 2026-12-25).
 Both with "condition E" (ngcart.paper.conditions): finite strain + depth_modulus + strain_permeability +
 fibrils (directions x, y), E = 0.44 MPa, nu = 0.125, k0 = 0.02943 mm^4/(N s), M = 38, K = 3.5 MPa,
 seepage 1 mm^3/(N s),
@@ -47,8 +48,8 @@ from ngcart.fem.setups import MeshOptions, build_problem
 from ngcart.paper import conditions as paper
 from ngcart.physics.model import Biphasic
 
-TARGET_I = 30.0       # s wall, stationary run
-TARGET_II = 600.0     # s wall, 23-cycle slide
+TARGET_I = 15.0       # s wall, stationary run
+TARGET_II = 180.0     # s wall, 23-cycle slide
 H = paper.THICKNESS
 #: the resolution of 1 % accuracy (studies/convergence_indentation.py, README): the stationary
 #: peak force and W_p/W need hf 0.1 mm, the sliding W_p/W hf 0.3 mm (order 1).  In time the

@@ -1,6 +1,7 @@
-"""The carried predictor of a sliding indenter (ngcart.fem.carry): exact translation of the
-fields it carries, the fall-back for fields it cannot carry, and that it changes Newton's start
-only, not the solution."""
+"""Newton's start of an indentation step: the carried predictor of a sliding indenter
+(ngcart.fem.carry) -- exact translation of the fields it carries, the fall-back for fields it
+cannot carry, and that it changes Newton's start only, not the solution -- and the linear
+extrapolation in time (Device.start_order)."""
 import ngsolve as ngs
 import numpy as np
 import pytest
@@ -99,3 +100,41 @@ def test_carried_start_changes_newton_not_the_solution(strip_mesh):
     xpred = np.ones(prob.ndof)
     assert prob.initial_guess(0.2, np.zeros(prob.ndof), 0.3, xpred) is xpred   # not moving
     assert a.newton_iterations[sliding].sum() < b.newton_iterations[sliding].sum()
+
+
+def test_newton_starts_from_the_linear_extrapolation(strip_mesh):
+    """A stationary indentation (0.5 s ramp to 0.05 mm, hold to 2 s): every step's start
+    (``initial_guess``'s xpred) is the linear extrapolation of the last two accepted states
+    of its segment (``start_order`` 1; the first step of a segment: the last state), not the
+    BDF2 predictor's quadratic one -- which differs from it by more than 1e-3 of the state's
+    size at a third of the steps or more."""
+    hist = LoadHistory(np.array([0.0, 0.5, 2.0]), np.array([0.0, 0.05, 0.05]))
+    prob = IndentationProblem(strip_mesh, Biphasic("small"), radius=R, thickness=1.5, order=1)
+    assert prob.start_order == 1
+    calls = []
+    hook = prob.initial_guess
+
+    def record(t, xs, tn, xpred):
+        calls.append((t, xs.copy(), tn, xpred.copy()))
+        return hook(t, xs, tn, xpred)
+    prob.initial_guess = record
+    tr = integrate(prob, hist, control="displacement", rtol=1e-3, dt0=1e-3)
+    linear = quadratic_differs = 0
+    states = []                          # (t, x) of the accepted states, in order
+    for t, xs, tn, start in calls:
+        if not states or states[-1][0] != t:
+            states.append((t, xs))
+        scale = np.max(np.abs(xs)) + 1e-300
+        if np.array_equal(start, xs):
+            continue                     # a segment's first step
+        (t0, x0), (t1, x1) = states[-2], states[-1]
+        assert np.max(np.abs(start - (x1 + (tn - t1) / (t1 - t0) * (x1 - x0)))) < 1e-12 * scale
+        linear += 1
+        if len(states) >= 3 and states[-3][0] < t0:
+            (ta, xa) = states[-3]
+            quad = (xa * (tn - t0) * (tn - t1) / ((ta - t0) * (ta - t1))
+                    + x0 * (tn - ta) * (tn - t1) / ((t0 - ta) * (t0 - t1))
+                    + x1 * (tn - ta) * (tn - t0) / ((t1 - ta) * (t1 - t0)))
+            quadratic_differs += np.max(np.abs(quad - start)) > 1e-3 * scale
+    assert linear > 0.8 * len(calls) and quadratic_differs > 0.3 * linear
+    assert tr.time[-1] == pytest.approx(2.0)

@@ -21,7 +21,8 @@ and provides the properties ``force``, ``fluid_force``, ``loaded_area``, the met
 
 Hooks with defaults here, overridden where a device needs them:
   initial_guess(t, x, tn, xpred)  Newton's start for the step from the accepted state x at t
-                         to tn (default: xpred, the stepper's extrapolation in time)
+                         to tn (default: xpred, the stepper's extrapolation in time, of
+                         order ``start_order``: an attribute, None for the predictor's order)
   prepare(t)             before every step attempt at time t (a moving indenter moves)
   max_step(t)            the device's own step limit from t (default: none)
   time_error_weights(t)  weights (observable, pore pressure) of the local-error estimate
@@ -122,10 +123,15 @@ class Device(SwellingDevice):
         return self._watch
 
     # -- stepping hooks ---------------------------------------------------------------------
+    #: order of the extrapolation in time Newton starts from (at most the predictor's; None:
+    #: the predictor itself, which the error estimate uses whatever this is)
+    start_order: int | None = None
+
     def initial_guess(self, t: float, x, tn: float, xpred):
         """Newton's start for the step from the accepted state ``x`` at ``t`` to ``tn``;
-        ``xpred``: the stepper's extrapolation of the accepted states to tn (also its error
-        estimate's predictor, which this does not change).  Default: ``xpred``."""
+        ``xpred``: the stepper's extrapolation of the accepted states to tn, of order
+        :attr:`start_order` (the error estimate's predictor is not changed by either).
+        Default: ``xpred``."""
         return xpred
 
     def prepare(self, t: float):

@@ -116,6 +116,12 @@ class IndentationProblem(CylinderContact, Device):
     sliding step (PREDICTORS, :meth:`initial_guess`).
     """
 
+    #: Newton starts from the linear extrapolation of the last two states (Device.start_order),
+    #: not the BDF2 predictor's quadratic one: the contact edge crossing nodes and the fibrils'
+    #: tension-only switch kink the state's path in time, and the quadratic extrapolation
+    #: amplifies the kinks (docs/speed.md); the error estimate keeps the quadratic predictor
+    start_order = 1
+
     def __init__(self, mesh, model, *, radius: float, thickness: float, order: int = 2,
                  contact: str = "lagrange", seepage: float = SEEPAGE,
                  penalty_factor: float | None = None, h_contact: float | None = None,

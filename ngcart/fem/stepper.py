@@ -270,8 +270,14 @@ def integrate(problem, history, *, control: str = "displacement", rtol: float = 
             npred = min(len(st.seg_ts), q + 1)
             xpred = _extrapolate(st.seg_ts[-npred:], st.seg_xs[-npred:], tn) if npred > 1 \
                 else st.seg_xs[-1]
-            # Newton's start: the device's (a sliding indenter carries the last state along)
-            x[:] = problem.initial_guess(t, st.seg_xs[-1], tn, xpred)
+            # Newton's start: the device's, from an extrapolation of order start_order (the
+            # indenter: linear; a sliding indenter carries the last state along)
+            k = problem.start_order
+            xstart = xpred
+            if k is not None and npred > k + 1:
+                xstart = _extrapolate(st.seg_ts[-k - 1:], st.seg_xs[-k - 1:], tn) if k > 0 \
+                    else st.seg_xs[-1]
+            x[:] = problem.initial_guess(t, st.seg_xs[-1], tn, xstart)
             load = float(history(tn))
             problem.prepare(tn)
             if force_control:

@@ -97,6 +97,10 @@ def _report(name, prob, tr, wall, cpu, setup, target, extra=""):
           f" Newton iterations {st['newton_iterations']}, factorisations {st['factorisations']}")
     print("   timers (s): " + ", ".join(f"{k} {v:.2f}" for k, v in st["timers"].items())
           + f"; device {dict(prob.stats)}")
+    if st["factorisations"] and "factorisation" in st["timers"]:
+        # the machine's state moves the walls by up to 2x: runs compare by their counts and this
+        print(f"   machine: {st['timers']['factorisation'] / st['factorisations'] * 1e3:.2f} ms per "
+              f"factorisation ({prob.ndof} dofs)")
     print("   " + extra)
     ok = wall < target
     note = "" if OFFICIAL[0] else " [not the benchmark's settings: indicative only]"

@@ -28,6 +28,8 @@ The paper's claims checked (printed with the numbers they rest on):
   (c) sliding raises the fluid support against stationary for every condition except C, and
       drastically for D (read here: D gains the most);
   (d) E is highest both stationary and sliding.
+A claim whose deciding W_p/W differences lie within RESOLUTION (0.003, the slide's time-step
+resolution) is printed "unresolved", with the side it leans to.
 
     python studies/sliding_load_support.py [--conditions ABCDE] [--modes stationary,sliding]
         [--cycles 23] [--hf 0.1] [--order 1] [--rtol 1e-3] [--out DIR] [--resume] [--quick]
@@ -69,47 +71,71 @@ QUICK = dict(hf=0.3, order=1, rtol=2e-2, cycles=1, dt0=1e-4, t_end=1.5)
 
 # ----------------------------------------------------------------------------- claims
 
+#: W_p/W differences below this do not decide a claim: the slide's time-step resolution
+#: (slide_cfl 1 vs 0.25 moved W_p/W by 0.3 % on A; the defaults of 2026-12-25 moved D's by
+#: 0.30 %: docs/indentation.md)
+RESOLUTION = 3e-3
+
+
+def _resolved(diffs) -> bool:
+    """Whether the comparisons "d > 0" of a claim decide it beyond RESOLUTION: all hold by
+    more than it, or one fails by more than it."""
+    return all(d > RESOLUTION for d in diffs) or any(d < -RESOLUTION for d in diffs)
+
+
 def claims(res: dict, t_end: float = 93.0) -> list[dict]:
     """The paper's four claims, each with its numbers and True/False (None: runs missing); read
     at the end of the runs, t_end (the paper's "92 s" is t = 93 s).  (c) and (d) are read over
-    the sliding runs that exist (``missing`` names the others) as long as C, D and E ran."""
+    the sliding runs that exist (``missing`` names the others) as long as C, D and E ran.
+    ``margin``: the smallest |difference| the claim rests on; ``resolved``: False where the
+    comparisons that decide it lie within RESOLUTION (then neither yes nor NO is shown)."""
     def fls(cond, mode, when):
         r = res.get((cond, mode))
         return None if r is None else r["summary"][when]["fls"]
 
     out = []
 
-    def add(cid, text, holds, numbers, missing=()):
+    def add(cid, text, holds, numbers, missing=(), diffs=()):
+        diffs = [float(d) for d in diffs] if holds is not None else []
         out.append({"claim": cid, "text": text, "holds": holds, "numbers": numbers,
-                    "missing": list(missing)})
+                    "missing": list(missing),
+                    "margin": min(map(abs, diffs)) if diffs else None,
+                    "resolved": None if holds is None else _resolved(diffs)})
 
     a = {c: fls(c, "stationary", "ramp_end") for c in "ABD"}
     add("a", "at 1 s, B > A and D > B (modulus distribution and fibrils raise FLS)",
         None if None in a.values() else bool(a["B"] > a["A"] and a["D"] > a["B"]),
-        {f"{c} 1 s": v for c, v in a.items()})
+        {f"{c} 1 s": v for c, v in a.items()},
+        diffs=() if None in a.values() else (a["B"] - a["A"], a["D"] - a["B"]))
     b = {c: fls(c, "stationary", "end") for c in "ABCDE"}
     add("b", f"at {t_end:g} s stationary, C and E above A, B, D (compaction sustains FLS)",
         None if None in b.values() else bool(min(b["C"], b["E"]) > max(b["A"], b["B"], b["D"])),
-        {f"{c} stat": v for c, v in b.items()})
+        {f"{c} stat": v for c, v in b.items()},
+        diffs=() if None in b.values() else
+        [b[c] - max(b["A"], b["B"], b["D"]) for c in "CE"])
     s = {c: fls(c, "sliding", "end") for c in "ABCDE"}
     gain = {c: (None if s[c] is None or b[c] is None else s[c] - b[c]) for c in "ABCDE"}
     # (c) and (d) are read over the conditions that ran (a failed run, e.g. B's slide, is named
     # in "missing"); they need C, D and E themselves
     ran = {c: g for c, g in gain.items() if g is not None}
-    ok = None
+    ok, dc = None, ()
     if all(c in ran for c in "CDE"):
         ok = bool(all(ran[c] > 0 for c in "ABDE" if c in ran) and ran["C"] <= 0
                   and ran["D"] == max(ran.values()))
+        dc = [ran[c] for c in "ABDE" if c in ran] + [-ran["C"]] + \
+            [ran["D"] - max(g for c, g in ran.items() if c != "D")]
     add("c", f"at {t_end:g} s sliding raises FLS vs stationary for all but C, drastically for D "
         "(D gains most)",
-        ok, {f"{c} slide-stat": v for c, v in gain.items()}, missing=[c for c in "ABCDE" if c not in ran])
+        ok, {f"{c} slide-stat": v for c, v in gain.items()}, missing=[c for c in "ABCDE" if c not in ran],
+        diffs=dc)
     hs = None if None in b.values() else bool(b["E"] == max(b.values()))
     s_ran = {c: v for c, v in s.items() if v is not None}
     hm = None if s["E"] is None else bool(s["E"] == max(s_ran.values()))
-    add("d", f"at {t_end:g} s E is highest both stationary and sliding",
-        None if hs is None or hm is None else bool(hs and hm),
+    hd = None if hs is None or hm is None else bool(hs and hm)
+    add("d", f"at {t_end:g} s E is highest both stationary and sliding", hd,
         {"E stat": b["E"], "max other stat": _max_other(b), "E slide": s["E"],
-         "max other slide": _max_other(s)}, missing=[c for c in "ABCDE" if c not in s_ran])
+         "max other slide": _max_other(s)}, missing=[c for c in "ABCDE" if c not in s_ran],
+        diffs=() if hd is None else (b["E"] - _max_other(b), s["E"] - _max_other(s)))
     return out
 
 
@@ -277,6 +303,9 @@ def print_claims(cl, out=print):
     for c in cl:
         nums = ", ".join(f"{k} {_f(v)}" for k, v in c["numbers"].items())
         holds = "not run" if c["holds"] is None else ("yes" if c["holds"] else "NO")
+        if c["holds"] is not None and not c.get("resolved", True):
+            holds = (f"unresolved (leans {holds}: margin {c['margin']:.1g} < resolution "
+                     f"{RESOLUTION:g})")
         if c["holds"] is not None and c.get("missing"):
             holds += f" (without {', '.join(c['missing'])}: not run)"
         out(f"| ({c['claim']}) | {c['text']} | {holds} | {nums} |")

@@ -2,6 +2,7 @@
 modes (studies/indentation_speeds.py, sliding_load_support.py, convergence_indentation.py)."""
 import glob
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -200,6 +201,18 @@ def test_claims_logic():
     no_b = study.claims({k: v for k, v in res(fls1, stat, dict(slide, E=0.79, C=0.7)).items()
                          if k != ("B", "sliding")})
     assert [c["holds"] for c in no_b][2:] == [False, False]
+    # a comparison within the resolution leaves its claim unresolved (and printed so); one that
+    # fails beyond it decides the claim
+    tie = study.claims(res(fls1, stat, dict(slide, E=slide["D"] + 1e-4)))
+    assert tie[3]["holds"] is True and tie[3]["resolved"] is False
+    assert tie[3]["margin"] == pytest.approx(1e-4)
+    assert [c["resolved"] for c in tie[:3]] == [True, True, True]
+    lines = []
+    study.print_claims(tie, out=lines.append)
+    assert "| unresolved (leans yes: margin 0.0001 < resolution 0.003) |" in lines[-1]
+    assert "| yes |" in lines[-2]
+    lost = study.claims(res(fls1, dict(stat, E=stat["C"] - 0.05), dict(slide, E=slide["D"] + 1e-4)))
+    assert lost[3]["holds"] is False and lost[3]["resolved"] is True
 
 
 def test_sliding_load_support_quick_one_condition(tmp_path, capsys):
@@ -285,6 +298,9 @@ def test_sliding_load_support_quick(tmp_path, capsys):
     _, crow = _table(out, "| claim |")
     assert [r[0] for r in crow] == ["(a)", "(b)", "(c)", "(d)"]
     printed = {r[0][1]: r[2] for r in crow}
+    leans = {k: re.fullmatch(r"unresolved \(leans (yes|NO): margin \S+ < resolution 0.003\)", v)
+             for k, v in printed.items()}
+    printed = {k: m.group(1) if m else v for (k, v), m in zip(printed.items(), leans.values())}
     assert set(printed.values()) <= {"yes", "NO"}
     expect = _claims_from_numbers(fls1, stat, slide)
     for k, v in expect.items():

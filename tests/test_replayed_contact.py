@@ -62,24 +62,25 @@ def test_a_difference_quotient_that_follows_the_settled_sets_is_the_derivative()
 def _cycling_replay():
     """(forward model, names, its adapted grids, the trial values) of the two tests below: a
     fibril fit's grid (2 and 5 s indentation with withdrawal, h 1 mm, rtol 1e-3) and a trial
-    point 2 % from it in E whose replay cycles at the withdrawal's end."""
+    point 3 % from it in E whose replay cycles at the withdrawal's end (E 0.51 did so until the
+    indenter's linear start, 2026-12-25; of 13 points 0.48-0.53, 4 cycle now)."""
     exp = indentation_experiment((2.0, 5.0), hold=10.0, unload=True)
     fm = ForwardModel(exp, Biphasic("small", ("fibrils",), E=0.5, k0=0.02, K=3.5),
                       MeshOptions(order=1, maxh=1.0), rtol=1e-3)
     names = ("E", "k0", "K")
     fm.tangent_jacobian(dict(fm.model.values), names, adapt=True)
-    return fm, names, [g.copy() for g in fm.grids], dict(E=0.51, k0=0.02, K=3.5)
+    return fm, names, [g.copy() for g in fm.grids], dict(E=0.515, k0=0.02, K=3.5)
 
 
 def test_a_tangent_linear_replay_cuts_a_grid_step_that_cycles_and_stays_on_the_grid(monkeypatch):
-    """A fit's trial point 2 % from the grid's (E 0.5 -> 0.51; 3 of 7 points 1-5 % away in E failed so,
+    """A fit's trial point 3 % from the grid's (E 0.5 -> 0.515; 4 of 13 points 0.48-0.53 fail so,
     measured 2026-12-25): the replay's step at the withdrawal's end cycles in the active set. With
     GRID_CUTBACKS the tangent-linear replay cuts that step and keeps every grid point; it agrees
     with an adaptive run at those values to 2e-3 of the peak force (both at rtol 1e-3; measured
-    1.7e-3), and its sensitivities with the adaptive run's to 0.25 of each column's peak (measured
-    0.021, 0.10, 0.034 for E, k0, K: in the range of plain replays that need no cut, at E 0.505
-    and 0.515: 0.03, 0.09, 0.03 and 0.03, 0.20, 0.07 -- sensitivities on another grid, compared
-    by interpolation across the withdrawal's kinks).  Without cutbacks the same replay fails.
+    7.8e-4), and its sensitivities with the adaptive run's to 0.25 of each column's peak (measured
+    0.017, 0.086, 0.030 for E, k0, K; plain replays that need no cut gave 0.03, 0.09-0.20,
+    0.03-0.07 -- sensitivities on another grid, compared by interpolation across the
+    withdrawal's kinks).  Without cutbacks the same replay fails.
     (The cycle's least misplaced contact force is not accepted here: CYCLE_FORCE_FACTOR 0; the
     next test accepts it.)"""
     from ngcart.fem import indentation

@@ -89,7 +89,8 @@ class Carrier:
         if edofs:
             vec = np.zeros(len(self._gf.vec))
             vec[field["edofs"][:, 0]] = 1.0
-            field["bubble"] = self._values(field, vec, *self._locate(field, field["mid"]))[:, 0]
+            self._gf.vec.FV().NumPy()[:] = vec
+            field["bubble"] = self._values(field, *self._locate(field, field["mid"]))[:, 0]
             if np.any(np.abs(field["bubble"]) < 1e-12):
                 return None
         return field
@@ -102,10 +103,9 @@ class Carrier:
         pts = self.mesh(src[:, 0], src[:, 1], VOL_or_BND=field["vb"])
         return pts, pts["nr"] >= 0
 
-    def _values(self, field, vec, pts, found):
-        """The field of the state ``vec`` at the mesh points ``pts`` (where ``found``; 0
-        elsewhere), (n, ncomp)."""
-        self._gf.vec.FV().NumPy()[:] = vec
+    def _values(self, field, pts, found):
+        """The field of the state in the scratch function at the mesh points ``pts`` (where
+        ``found``; 0 elsewhere), (n, ncomp)."""
         out = np.zeros((len(pts), field["vdofs"].shape[1]))
         if np.any(found):
             vals = np.asarray(self._gf.components[field["index"]](pts[found]), dtype=float)
@@ -119,14 +119,15 @@ class Carrier:
             raise ValueError("the carried predictor needs fields of order <= 2")
         vec = np.asarray(vec, dtype=float)
         out = vec.copy()
+        self._gf.vec.FV().NumPy()[:] = vec        # the state every field is read from
         for f in self.fields:
             pts, found = self._locate(f, f["vxy"], s)
-            at_v = self._values(f, vec, pts, found)
+            at_v = self._values(f, pts, found)
             out[f["vdofs"]] = np.where(found[:, None], at_v, vec[f["vdofs"]])
             if f["bubble"] is None:
                 continue
             pts, found = self._locate(f, f["mid"], s)
-            at_m = self._values(f, vec, pts, found)
+            at_m = self._values(f, pts, found)
             coeff = (at_m - 0.5 * (out[f["ends"][:, 0]] + out[f["ends"][:, 1]])) \
                 / f["bubble"][:, None]
             out[f["edofs"]] = np.where(found[:, None], coeff, vec[f["edofs"]])

@@ -138,9 +138,14 @@ def test_resume_reads_back_instead_of_solving(d, monkeypatch, capsys):
     assert (calls["n"], fresh["n"]) == (fresh["n"] - 5, 10)
 
 
+def _written(out):
+    """The journal's solve files in the order they were written."""
+    return sorted((out / "checkpoints" / "solves").glob("*.solve"), key=lambda p: p.stat().st_mtime_ns)
+
+
 def test_a_damaged_checkpoint_is_named(d, monkeypatch, capsys):
-    out = _interrupted_fit(d, monkeypatch, "damaged", 3)
-    victim = sorted((out / "checkpoints" / "solves").glob("*.solve"))[0]
+    out = _interrupted_fit(d, monkeypatch, "damaged", 5)
+    victim = _written(out)[-1]       # an optimiser step's solve: not taken for a solver failure
     victim.write_bytes(victim.read_bytes()[:40])                 # truncated
     capsys.readouterr()
     assert main(_argv(d, "fit", out.name, "--resume")) == 2
@@ -151,7 +156,7 @@ def test_a_damaged_checkpoint_is_named(d, monkeypatch, capsys):
 def test_a_checkpoint_under_another_name_is_refused(d, monkeypatch, capsys):
     """A solve copied over another's file (same format, wrong key) is not replayed."""
     out = _interrupted_fit(d, monkeypatch, "copied", 4)
-    first, second = sorted((out / "checkpoints" / "solves").glob("*.solve"))[:2]
+    first, second = _written(out)[0], _written(out)[-1]   # the start's over a later step's
     second.write_bytes(first.read_bytes())
     capsys.readouterr()
     assert main(_argv(d, "fit", out.name, "--resume")) == 2

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ngcart.fem.stepper import StepperState, integrate
-from ngcart.io.errors import InputError
+from ngcart.io.errors import CheckpointError, InputError
 from ngcart.io.names import slug
 from ngcart.io.results import write_atomic
 
@@ -77,14 +77,14 @@ class Progress:
 
 def _load(path: Path) -> dict:
     """A checkpoint or finished-run record; a damaged one (truncated, overwritten, not ngcart's)
-    raises InputError naming it."""
+    raises CheckpointError naming it."""
     try:
         blob = pickle.loads(path.read_bytes())
         if not isinstance(blob, dict):
             raise TypeError(f"a {type(blob).__name__}, not a record")
         return blob
     except Exception as e:          # unpickling raises almost anything on damaged bytes
-        raise InputError(f"the file is damaged and cannot be read ({type(e).__name__})",
+        raise CheckpointError(f"the file is damaged and cannot be read ({type(e).__name__})",
                          file=str(path), where="--resume",
                          fix="delete it (that run restarts from its beginning; other finished "
                              "runs are kept) or run without --resume") from None
@@ -124,10 +124,11 @@ def run_long(problem, run, control: str, *, out=None, rtol: float = 1e-3,
     if resume and ckpt is not None and ckpt.is_file():
         blob = _load(ckpt)
         if blob.get("fingerprint") != fp:
-            raise InputError(f"the checkpoint {ckpt.name} belongs to a different set-up (run, "
-                             "load, indenter path, model, mesh or tolerances)", where="--resume",
-                             fix="resume with the same experiment, model and options, or start "
-                                 "afresh without --resume")
+            raise CheckpointError(f"the checkpoint {ckpt.name} belongs to a different set-up "
+                                  "(run, load, indenter path, model, mesh or tolerances)",
+                                  where="--resume",
+                                  fix="resume with the same experiment, model and options, or "
+                                      "start afresh without --resume")
         state = StepperState.from_dict(blob["stepper"])
         if recorder is not None and blob.get("recorder") is not None:
             recorder.restore(blob["recorder"])

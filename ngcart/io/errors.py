@@ -22,6 +22,11 @@ class InputError(NgcartError):
         super().__init__(msg)
 
 
+class CheckpointError(InputError):
+    """A file of ``--resume`` is damaged or not the one its name says: the user's to fix, never
+    a solver failure of the run that reads it (a fit must not step around it)."""
+
+
 class SolverError(NgcartError):
     """The nonlinear solver failed (no convergence even after step cut-back)."""
 

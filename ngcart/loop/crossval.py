@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ngcart.io.errors import InputError, SolverError
+from ngcart.io.errors import CheckpointError, InputError, SolverError
 
 #: evaluations of each warm-started held-out fit
 MAX_NFEV = 12
@@ -111,6 +111,8 @@ def leave_one_run_out(fit, *, max_nfev: int = MAX_NFEV, log=None, reuse: bool = 
             chi2 = float(np.sum(((fit.measured[i] - pred) / fit.noise) ** 2))
             entry.update(chi2=chi2, rms_over_noise=math.sqrt(chi2 / n),
                          values={k: fi.values[k] for k in fit.free}, nfev=fi.nfev)
+        except CheckpointError:
+            raise
         except (SolverError, InputError) as e:
             entry.update(chi2=math.inf, rms_over_noise=math.inf, error=str(e))
         out.runs.append(entry)

@@ -84,8 +84,8 @@ class SolveJournal:
         from ngcart.fem.longrun import _load
         blob = _load(path)
         if blob.get("key") != key or "value" not in blob:
-            from ngcart.io.errors import InputError
-            raise InputError("the file is not the solve its name says (damaged or copied)",
+            from ngcart.io.errors import CheckpointError
+            raise CheckpointError("the file is not the solve its name says (damaged or copied)",
                              file=str(path), where="--resume",
                              fix="delete it (that solve is computed again) or run without --resume")
         self.hits += 1

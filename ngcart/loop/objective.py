@@ -58,7 +58,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ngcart.io.errors import InputError, SolverError, UnphysicalStateWarning
+from ngcart.io.errors import (
+    CheckpointError,
+    InputError,
+    SolverError,
+    UnphysicalStateWarning,
+)
 from ngcart.loop.sensitivity import fd_jacobian, sensitivities
 
 
@@ -216,12 +221,16 @@ class Objective:
         try:
             try:
                 pred = self._solve(theta, adapt)
+            except CheckpointError:
+                raise
             except (SolverError, InputError):
                 if adapt:
                     raise
                 adapt = True              # a replayed grid has no step control: adapt instead
                 self.replay_failures += 1
                 pred = self._solve(theta, adapt)
+        except CheckpointError:
+            raise
         except (SolverError, InputError) as e:
             self.failures += 1
             self.theta, self.error, self.grid_at = None, " ".join(str(e).split()), None
@@ -315,6 +324,8 @@ class Objective:
             return False
         try:
             pred = self._solve(theta, True)
+        except CheckpointError:
+            raise
         except (SolverError, InputError) as e:
             self.note(f"the fit's end point adapted on its own grids failed ({e}); keeping its replay")
             self._restore(theta)

@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from ngcart.fem.newton import Newton, NewtonReport
+from ngcart.fem.umfpack import factorise
 
 
 class SplitJacobian:
@@ -160,7 +161,7 @@ class ActiveSetNewton(Newton):
         else:
             # (PARDISO without iterative refinement solves 3x faster but then stalls the chord
             # iterations on some contact states: measured 30 step cut-backs in a 20 s run)
-            inv = a.mat.Inverse(free, inverse=self.solver)
+            inv = factorise(a.mat, free, self.solver)
             self._inv = (free, inv, a.mat)
         self.timers.assembly += t1 - t0
         self.timers.factorisation += time.perf_counter() - t1

@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ngcart.fem.umfpack import factorise
+
 
 @dataclass
 class NewtonReport:
@@ -140,7 +142,7 @@ class Newton:
         t0 = time.perf_counter()
         a.AssembleLinearization(vec)
         t1 = time.perf_counter()
-        inv = a.mat.Inverse(free, inverse=self.solver)
+        inv = factorise(a.mat, free, self.solver)
         t2 = time.perf_counter()
         self.timers.assembly += t1 - t0
         self.timers.factorisation += t2 - t1

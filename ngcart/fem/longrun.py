@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ngcart.fem.stepper import StepperState, integrate
-from ngcart.io.errors import CheckpointError, InputError
+from ngcart.io.errors import CheckpointError
 from ngcart.io.names import slug
 from ngcart.io.results import write_atomic
 
@@ -85,9 +85,9 @@ def _load(path: Path) -> dict:
         return blob
     except Exception as e:          # unpickling raises almost anything on damaged bytes
         raise CheckpointError(f"the file is damaged and cannot be read ({type(e).__name__})",
-                         file=str(path), where="--resume",
-                         fix="delete it (that run restarts from its beginning; other finished "
-                             "runs are kept) or run without --resume") from None
+                              file=str(path), where="--resume",
+                              fix="delete it (that run restarts from its beginning; other "
+                                  "finished runs are kept) or run without --resume") from None
 
 
 def run_long(problem, run, control: str, *, out=None, rtol: float = 1e-3,

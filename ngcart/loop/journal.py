@@ -86,8 +86,9 @@ class SolveJournal:
         if blob.get("key") != key or "value" not in blob:
             from ngcart.io.errors import CheckpointError
             raise CheckpointError("the file is not the solve its name says (damaged or copied)",
-                             file=str(path), where="--resume",
-                             fix="delete it (that solve is computed again) or run without --resume")
+                                  file=str(path), where="--resume",
+                                  fix="delete it (that solve is computed again) or run without "
+                                      "--resume")
         self.hits += 1
         return blob["value"]
 

@@ -219,15 +219,27 @@ _PATTERNS: OrderedDict = OrderedDict()
 PATTERN_CACHE = 8
 
 
+def _bits(free, n: int):
+    """The content of the free set, cheaply comparable: NGSolve's serialisation of the
+    BitArray (~0.02 ms at 17k dofs, where reading it bit by bit takes ~4 ms)."""
+    if free is None:
+        return None
+    try:
+        return free.__getstate__()
+    except (AttributeError, TypeError, RuntimeError):
+        return _free_mask(free, n).tobytes()
+
+
 def _pattern(lib, mat, free) -> Pattern:
     key = (id(mat), id(free))
     hit = _PATTERNS.get(key)
+    bits = _bits(free, mat.height)
     if hit is not None and hit[0] is mat and hit[1] is free \
-            and hit[2].nze == mat.nze and np.array_equal(_free_mask(free, mat.height), hit[2].free):
+            and hit[2].nze == mat.nze and hit[3] == bits:
         _PATTERNS.move_to_end(key)        # (a BitArray changed in place is a new pattern)
         return hit[2]
     pat = Pattern(lib, mat, free)
-    _PATTERNS[key] = (mat, free, pat)
+    _PATTERNS[key] = (mat, free, pat, bits)
     while len(_PATTERNS) > PATTERN_CACHE:
         _PATTERNS.popitem(last=False)
     return pat
